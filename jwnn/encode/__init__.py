@@ -1,0 +1,33 @@
+"""Binarisation filters (search region -> bit retina) and integer codes, one module each.
+
+Every filter is built by a factory taking its parameters as keyword settings and returns a
+:class:`~jwnn.encode.base.Filter` (``init(region, geom) -> fstate``,
+``apply(fstate, region, geom) -> (bits, fstate')``); see :mod:`jwnn.encode.base`.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from jwnn.encode.base import Filter, Geometry
+from jwnn.encode.gregor import gregor
+from jwnn.encode.otsu import otsu
+
+FILTERS: dict[str, Callable[..., Filter]] = {
+    "gregor": gregor,
+    "otsu": otsu,
+}
+
+
+def make_filter(name: str, **params) -> Filter:
+    """Build the filter called ``name`` with its settings, e.g. ``make_filter("gregor", alpha=0.4)``."""
+    if name not in FILTERS:
+        raise ValueError(f"unknown filter {name!r}; valid names are: {', '.join(sorted(FILTERS))}")
+    try:
+        return FILTERS[name](**params)
+    except TypeError as e:
+        if "unexpected keyword" in str(e):
+            raise TypeError(f"filter {name!r}: {e}") from None
+        raise
+
+
+__all__ = ["Filter", "Geometry", "FILTERS", "make_filter", "gregor", "otsu"]
