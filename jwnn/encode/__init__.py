@@ -9,19 +9,30 @@ from __future__ import annotations
 from typing import Callable
 
 from jwnn.encode.base import Filter, Geometry
+from jwnn.encode.grabcut import grabcut
+from jwnn.encode.graycolour import graycolour
 from jwnn.encode.gregor import gregor
+from jwnn.encode.kalman import kalman
+from jwnn.encode.kirsch import kirsch
 from jwnn.encode.otsu import otsu
 
 FILTERS: dict[str, Callable[..., Filter]] = {
     "gregor": gregor,
     "otsu": otsu,
+    "kalman": kalman,
+    "kirsch": kirsch,
+    "graycolour": graycolour,
+    "grabcut": grabcut,
 }
+# DESIGN.md's data-flow diagram calls the Gray-code colour filter "graycode"
+ALIASES: dict[str, str] = {"graycode": "graycolour"}
 
 
 def make_filter(name: str, **params) -> Filter:
     """Build the filter called ``name`` with its settings, e.g. ``make_filter("gregor", alpha=0.4)``."""
+    name = ALIASES.get(name, name)
     if name not in FILTERS:
-        raise ValueError(f"unknown filter {name!r}; valid names are: {', '.join(sorted(FILTERS))}")
+        raise ValueError(f"unknown filter {name!r}; valid names are: {', '.join(FILTERS)}")
     try:
         return FILTERS[name](**params)
     except TypeError as e:
@@ -30,4 +41,16 @@ def make_filter(name: str, **params) -> Filter:
         raise
 
 
-__all__ = ["Filter", "Geometry", "FILTERS", "make_filter", "gregor", "otsu"]
+__all__ = [
+    "Filter",
+    "Geometry",
+    "FILTERS",
+    "ALIASES",
+    "make_filter",
+    "gregor",
+    "otsu",
+    "kalman",
+    "kirsch",
+    "graycolour",
+    "grabcut",
+]
