@@ -1,0 +1,231 @@
+"""Clip, loaders and their error messages; the real clips in ../shared/clips (first/last frame only)."""
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from jwnn.clips import (
+    Clip,
+    ClipError,
+    list_clips,
+    load_clip,
+    load_frames,
+    load_otb,
+    load_video,
+    read_boxes,
+)
+
+
+def _write_frames(folder: Path, n=5, size=(32, 24), ext=".png", start=1):
+    folder.mkdir(parents=True, exist_ok=True)
+    W, H = size
+    for i in range(n):
+        img = np.zeros((H, W, 3), np.uint8)
+        img[:, :, 2] = 10 * i  # BGR red channel = 10 i
+        img[2:6, 3:9, 0] = 200  # BGR blue patch
+        cv2.imwrite(str(folder / f"{start + i:04d}{ext}"), img)
+
+
+def _otb(tmp_path, n=5, rows=None, delim=","):
+    d = tmp_path / "seq"
+    _write_frames(d / "img", n)
+    if rows is None:
+        rows = [delim.join(str(v) for v in (2 + i, 3, 10, 8)) for i in range(n)]
+    (d / "groundtruth_rect.txt").write_text("\n".join(rows) + "\n")
+    return d
+
+
+# ----------------------------------------------------------------------------- Clip itself
+def test_clip_from_array():
+    frames = np.zeros((4, 20, 30, 3), np.uint8)
+    boxes = np.array([[1, 2, 5, 6]] * 4, float)
+    boxes[3] = np.nan
+    c = Clip("a", frames, boxes, fps=25, phases=[("p", 0, 2), ("q", 2, 4)])
+    assert len(c) == 4 and c.frame_shape == (20, 30) and c.fps == 25.0
+    assert c.valid.tolist() == [True, True, True, False]
+    assert c.first_box.tolist() == [1, 2, 5, 6]
+    assert c.load_all().shape == (4, 20, 30, 3)
+    assert sum(1 for _ in c) == 4
+    sub = c.phase("q")
+    assert len(sub) == 2 and sub.phases == [("q", 0, 2)] and sub.valid.tolist() == [True, False]
+    assert "4 frames 30x20" in repr(c)
+
+
+def test_clip_errors():
+    ok = np.zeros((3, 20, 30, 3), np.uint8)
+    box = np.array([[1, 2, 5, 6]] * 3, float)
+    with pytest.raises(ClipError, match="no frames"):
+        Clip("a", np.zeros((0, 20, 30, 3), np.uint8), np.zeros((0, 4)))
+    with pytest.raises(ClipError, match="2 boxes for 3 frames"):
+        Clip("a", ok, box[:2])
+    bad = box.copy()
+    bad[0, 2] = 0
+    with pytest.raises(ClipError, match="first box .* invalid or empty"):
+        Clip("a", ok, bad)
+    out = box.copy()
+    out[0, :2] = [100, 100]
+    with pytest.raises(ClipError, match="outside the 30x20 frame"):
+        Clip("a", ok, out)
+    with pytest.raises(ClipError, match="phase 'x'"):
+        Clip("a", ok, box, phases=[("x", 1, 9)])
+    with pytest.raises(ClipError, match="uint8"):
+        Clip("a", ok.astype(np.float32), box)
+
+
+def test_changing_size_lazily_and_by_check():
+    frames = [np.zeros((20, 30, 3), np.uint8)] * 3 + [np.zeros((21, 30, 3), np.uint8)]
+    c = Clip("a", frames, np.array([[1, 2, 5, 6]] * 4, float))  # constructing decodes frame 0 only
+    c.frame(2)
+    with pytest.raises(ClipError, match="changing size: frame 3 is 30x21 but frame 0 is 30x20"):
+        c.frame(3)
+    with pytest.raises(ClipError, match="changing size"):
+        c.check(full=True)
+
+
+# ----------------------------------------------------------------------------- loaders
+@pytest.mark.parametrize("delim", [",", "\t", " ", "  \t "])
+def test_load_otb_delimiters(tmp_path, delim):
+    c = load_otb(_otb(tmp_path, delim=delim))
+    assert len(c) == 5 and c.name == "seq" and c.frame_shape == (24, 32)
+    assert c.boxes[:, 0].tolist() == [2, 3, 4, 5, 6] and c.valid.all() and c.fps == 30.0
+    f = c.frame(3)
+    assert f.dtype == np.uint8 and f[0, 0].tolist() == [30, 0, 0]  # converted to RGB
+    assert f[3, 4].tolist() == [30, 0, 200]
+
+
+def test_unparseable_rows_are_invalid(tmp_path):
+    rows = ["2,3,10,8", "oops", "NaN,NaN,NaN,NaN", "", "4,3,10", "5,3,10,8"]
+    d = _otb(tmp_path, n=6, rows=rows)
+    c = load_otb(d)
+    assert c.valid.tolist() == [True, False, False, False, False, True]
+    assert np.isnan(c.boxes[1]).all()
+
+
+def test_polygon_rows_become_hulls(tmp_path):
+    f = tmp_path / "gt.txt"
+    f.write_text("1,2,11,2,11,22,1,22\n")
+    assert read_boxes(f).tolist() == [[1, 2, 10, 20]]
+
+
+def test_gt_count_mismatch_warns_and_cuts(tmp_path):
+    rows = [f"{2 + i},3,10,8" for i in range(7)]
+    with pytest.warns(UserWarning, match=r"7 ground-truth rows for 5 frames \(2 more ground-truth"):
+        c = load_otb(_otb(tmp_path, n=5, rows=rows))
+    assert len(c) == 5 and len(c.boxes) == 5
+    rows = [f"{2 + i},3,10,8" for i in range(3)]
+    d = tmp_path / "b"
+    _write_frames(d / "img", 5)
+    (d / "groundtruth_rect.txt").write_text("\n".join(rows))
+    with pytest.warns(UserWarning, match=r"3 ground-truth rows for 5 frames \(2 more frames\)"):
+        c = load_otb(d)
+    assert len(c) == 3 and len(c.frames) == 3
+
+
+def test_fps_file_and_masks(tmp_path):
+    d = _otb(tmp_path)
+    (d / "fps.txt").write_text("12.5\n")
+    (d / "masks").mkdir()
+    for i in range(5):
+        m = np.zeros((24, 32), np.uint8)
+        m[3:11, 2 + i : 12 + i] = 255
+        cv2.imwrite(str(d / "masks" / f"{1 + i:04d}.png"), m)
+    c = load_clip(d)
+    assert c.fps == 12.5
+    assert c.mask(2).dtype == bool and c.mask(2).sum() == 80
+    c.check(full=True)
+
+
+def test_unreadable_frame_names_the_file(tmp_path):
+    d = _otb(tmp_path)
+    (d / "img" / "0003.png").write_bytes(b"not an image")
+    c = load_otb(d)
+    with pytest.raises(ClipError, match=r"unreadable frame: .*0003\.png"):
+        c.check(full=True)
+    c.check(full=False)  # first and last are fine
+
+
+def test_missing_and_empty(tmp_path):
+    with pytest.raises(ClipError, match="does not exist"):
+        load_clip(tmp_path / "nope")
+    (tmp_path / "empty" / "img").mkdir(parents=True)
+    (tmp_path / "empty" / "groundtruth_rect.txt").write_text("1,1,2,2\n")
+    with pytest.raises(ClipError, match="no frames"):
+        load_clip(tmp_path / "empty")
+    d = tmp_path / "nogt"
+    _write_frames(d, 3)
+    with pytest.raises(ClipError, match="give a first box"):
+        load_clip(d)
+
+
+def test_first_box_outside_frame(tmp_path):
+    d = _otb(tmp_path, rows=["100,100,10,10"] * 5)
+    with pytest.raises(ClipError, match="outside the 32x24 frame"):
+        load_otb(d)
+
+
+def test_load_frames_with_box(tmp_path):
+    d = tmp_path / "plain"
+    _write_frames(d, 4, ext=".jpg")
+    c = load_clip(d, box=(1, 2, 5, 6))
+    assert len(c) == 4 and c.valid.tolist() == [True, False, False, False]
+    assert load_frames(d, "1 2 5 6".split()).first_box.tolist() == [1, 2, 5, 6]
+    with pytest.raises(ClipError, match="w > 0"):
+        load_frames(d, (1, 2, 0, 6))
+
+
+def test_natural_sort(tmp_path):
+    d = tmp_path / "nat"
+    d.mkdir()
+    for i in (1, 2, 10):
+        img = np.full((8, 8, 3), i, np.uint8)
+        cv2.imwrite(str(d / f"{i}.png"), img)
+    c = load_frames(d, (0, 0, 2, 2))
+    assert [int(c.frame(i)[0, 0, 0]) for i in range(3)] == [1, 2, 10]
+
+
+def test_otb_box_override(tmp_path):
+    c = load_clip(_otb(tmp_path), box=(1, 1, 4, 4))
+    assert c.first_box.tolist() == [1, 1, 4, 4] and c.boxes[1, 0] == 3
+
+
+def test_video(tmp_path):
+    path = tmp_path / "v.avi"
+    W, H, n = 48, 32, 6
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (W, H))
+    if not wr.isOpened():
+        pytest.skip("no MJPG writer in this OpenCV build")
+    for i in range(n):
+        img = np.full((H, W, 3), 40 * i, np.uint8)
+        wr.write(img)
+    wr.release()
+    c = load_video(path, box=(2, 2, 10, 10))
+    assert len(c) == n and c.fps == pytest.approx(15.0) and c.frame_shape == (H, W)
+    assert abs(int(c.frame(3)[5, 5, 0]) - 120) < 8
+    assert abs(int(c.frame(1)[5, 5, 0]) - 40) < 8  # going back reopens
+    gt = np.tile([2.0, 2, 10, 10], (n + 2, 1))
+    with pytest.warns(UserWarning, match="2 more ground-truth rows"):
+        c2 = load_video(path, gt=gt)
+    assert len(c2) == n and len(c2.load_all()) == n
+    (tmp_path / "v.txt").write_text("\n".join(["2,2,10,10"] * n))
+    assert load_clip(path).valid.all()
+    with pytest.raises(ClipError, match="give a first box"):
+        load_video(path)
+
+
+# ----------------------------------------------------------------------------- real clips
+def test_real_clips(shared_clips):
+    roots = list_clips(shared_clips)
+    assert len(roots) == 20
+    assert [p.name for p in roots] == sorted(p.name for p in roots)
+    for root in roots:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # every real clip has exactly one GT row per frame
+            c = load_clip(root)
+        n_files = len([p for p in (root / "img").iterdir() if p.is_file()])
+        assert len(c) == n_files == len(c.boxes), root.name
+        assert c.valid.all(), root.name
+        c.check(full=False)  # decodes first and last frame only
+        if root.name.startswith("davis_"):
+            assert c.masks is not None and c.mask(0).shape == c.frame_shape
