@@ -11,6 +11,7 @@ from jwnn.clips.loaders import (
     read_boxes,
     read_fps,
 )
+from jwnn.clips.synthetic import DEFAULT_PHASES, PHASE_NAMES, make_dough_clip
 
 __all__ = [
     "Clip",
@@ -26,4 +27,7 @@ __all__ = [
     "load_video",
     "load_clip",
     "list_clips",
+    "make_dough_clip",
+    "DEFAULT_PHASES",
+    "PHASE_NAMES",
 ]
