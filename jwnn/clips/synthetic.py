@@ -41,6 +41,7 @@ DEFAULT_PHASES: tuple[tuple[str, int], ...] = (
 
 _K = np.arange(2, 6)  # harmonics of the dough outline
 _DOUGH_RGB = np.array([236.0, 214.0, 172.0], np.float32)
+_RIM_RGB = np.array([200.0, 160.0, 100.0], np.float32)
 _SKIN_RGB = np.array([214.0, 160.0, 128.0], np.float32)
 _TOMATO_RGB = np.array([196.0, 40.0, 32.0], np.float32)
 _BASIL_RGB = np.array([46.0, 120.0, 40.0], np.float32)
@@ -102,8 +103,8 @@ def _wood(rng, h, w) -> np.ndarray:
     dark = np.array([110.0, 66.0, 36.0], np.float32)
     light = np.array([196.0, 140.0, 88.0], np.float32)
     img = dark + np.clip(t, 0, 1)[..., None] * (light - dark)
-    dust = np.clip((_smooth_noise(rng, h, w, 30) - 1.4) * 0.6, 0.0, 0.4)  # pale flour patches
-    img = img + dust[..., None] * (np.array([226.0, 218.0, 204.0], np.float32) - img)
+    dust = np.clip((_smooth_noise(rng, h, w, 30) - 1.4) * 0.8, 0.0, 0.55)  # pale flour patches
+    img = img + dust[..., None] * (np.array([232.0, 212.0, 178.0], np.float32) - img)
     return img.astype(np.float32)
 
 
@@ -341,6 +342,8 @@ class DoughFrames:
     def __init__(self, plan: _Plan, noise: float):
         self.plan = plan
         self.noise = float(noise)
+        # sensor noise bank, pre-scaled, with the +0.5 of rounding folded in: [K, H, W, 3]
+        self._noise = (np.float32(self.noise) * plan.noise_bank + np.float32(0.5)).astype(np.float32)
 
     def __len__(self) -> int:
         return self.plan.T
@@ -360,9 +363,9 @@ class DoughFrames:
         for h in range(p.hands.shape[1]):
             if p.hands[i, h, 3] > 0:
                 self._hand(frame, *p.hands[i, h, :3])
-        if self.noise > 0:
-            frame += self.noise * p.noise_bank[p.noise_pick[i]]
-        return np.clip(frame + 0.5, 0, 255).astype(np.uint8)
+        frame += self._noise[p.noise_pick[i]]
+        np.clip(frame, 0, 255, out=frame)
+        return frame.astype(np.uint8)
 
     def _cloth(self, frame, i):
         p = self.plan
@@ -381,22 +384,26 @@ class DoughFrames:
     def _dough(self, frame, i):
         p = self.plan
         (y0, x0), sd, rel, (cth, sth) = p.dough(i, margin=8.0)
-        # soft shadow, offset down-right
-        sh = np.zeros_like(sd)
-        k = 5
-        sh[k:, k:] = np.clip((sd[:-k, :-k] + 4.0) / 10.0, 0.0, 1.0) * 0.35
-        _blend(frame, y0, x0, sh, np.zeros(3, np.float32))
+        h, w = sd.shape
+        if h == 0 or w == 0:
+            return
+        k = 5  # soft shadow, offset down-right
+        keep = np.ones_like(sd)
+        keep[k:, k:] -= np.clip((sd[:-k, :-k] + 4.0) / 10.0, 0.0, 1.0) * 0.35
         alpha = np.clip(sd + 0.5, 0.0, 1.0)
         tn = p.dough_tex.shape[0]
         rr = np.clip(rel, 0, 1.5)
-        ty = ((rr * sth) / 3.0 + 0.5) * (tn - 1)
-        tx = ((rr * cth) / 3.0 + 0.5) * (tn - 1)
-        tex = p.dough_tex[ty.astype(int), tx.astype(int)]
+        ty = (((rr * sth) / 3.0 + 0.5) * (tn - 1)).astype(np.intp)
+        tx = (((rr * cth) / 3.0 + 0.5) * (tn - 1)).astype(np.intp)
+        tex = p.dough_tex[ty, tx]  # lightness offset in the dough's own frame
         dome = 0.86 + 0.14 * np.sqrt(np.clip(1.0 - rel * rel, 0.0, 1.0))
-        colour = (_DOUGH_RGB[None, None] + tex[..., None]) * dome[..., None]
-        rim = np.clip(1.0 - sd / 4.0, 0.0, 1.0)[..., None] * 0.12  # slightly golden rim
-        colour = colour * (1 - rim) + rim * np.array([200.0, 160.0, 100.0], np.float32)
-        _blend(frame, y0, x0, alpha, colour.astype(np.float32))
+        rim = np.clip(1.0 - sd / 4.0, 0.0, 1.0) * 0.12  # slightly golden rim
+        # colour = (DOUGH + tex) * dome * (1 - rim) + RIM * rim, blended with alpha over the
+        # shadowed board: region = region * keep * (1 - alpha) + alpha * colour
+        g = alpha * dome * (1.0 - rim)
+        region = frame[y0 : y0 + h, x0 : x0 + w]
+        region *= (keep * (1.0 - alpha))[..., None]
+        region += g[..., None] * _DOUGH_RGB + (g * tex)[..., None] + (alpha * rim)[..., None] * _RIM_RGB
 
     def _toppings(self, frame, i):
         p = self.plan
