@@ -229,3 +229,22 @@ def test_real_clips(shared_clips):
         c.check(full=False)  # decodes first and last frame only
         if root.name.startswith("davis_"):
             assert c.masks is not None and c.mask(0).shape == c.frame_shape
+
+
+# ----------------------------------------------------------------------------- property: parsing
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_num = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False, width=32)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.tuples(_num, _num, _num, _num), min_size=1, max_size=12),
+    st.lists(st.sampled_from([",", "\t", " ", ", ", " \t", ";"]), min_size=1, max_size=3),
+)
+def test_read_boxes_roundtrip(tmp_path_factory, rows, delims):
+    f = tmp_path_factory.mktemp("gt") / "g.txt"
+    lines = [delims[i % len(delims)].join(repr(float(v)) for v in r) for i, r in enumerate(rows)]
+    f.write_text("\n".join(lines) + "\n\n")
+    np.testing.assert_array_equal(read_boxes(f), np.array(rows, dtype=np.float64))
