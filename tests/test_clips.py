@@ -175,6 +175,13 @@ def test_load_frames_with_box(tmp_path):
         load_frames(d, (1, 2, 0, 6))
 
 
+def test_plain_list_of_paths(tmp_path):
+    d = tmp_path / "l"
+    _write_frames(d, 3)
+    c = Clip("l", sorted(str(p) for p in d.iterdir()), np.array([[1, 1, 4, 4]] * 3, float))
+    assert c.frame(2)[0, 0].tolist() == [20, 0, 0]
+
+
 def test_natural_sort(tmp_path):
     d = tmp_path / "nat"
     d.mkdir()

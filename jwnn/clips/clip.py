@@ -4,7 +4,7 @@ Frames are RGB ``uint8 [H, W, 3]`` (DESIGN.md, Conventions); boxes are ``(x, y, 
 ``[T, 4]``; a frame's truth is valid when its four values are finite and ``w > 0`` and ``h > 0``.
 
 A frame source is anything with ``__len__`` and ``__getitem__(i) -> RGB uint8 [H, W, 3]``: an
-in-memory array ``[T, H, W, 3]``, :class:`ImageFiles` (paths decoded on access), or
+in-memory array ``[T, H, W, 3]``, :class:`ImageFiles` or a plain list of paths (decoded on access), or
 :class:`~jwnn.clips.loaders.VideoFrames`. Masks, when present, are a source of ``bool [H, W]``
 (an array ``[T, H, W]`` or :class:`MaskFiles`).
 """
@@ -86,6 +86,8 @@ class _Slice:
 
 def _describe(source: Any, i: int) -> str:
     paths = getattr(source, "paths", None)
+    if paths is None and isinstance(source, (list, tuple)) and isinstance(source[i], (str, os.PathLike)):
+        paths = source
     return f"frame {i} ({paths[i]})" if paths is not None else f"frame {i}"
 
 
@@ -170,6 +172,8 @@ class Clip:
     def _decode(self, i: int) -> np.ndarray:
         try:
             f = self.frames[i]
+            if isinstance(f, (str, os.PathLike)):  # a plain list of file paths
+                f = read_image(f)
         except ClipError:
             raise
         except (OSError, cv2.error) as e:
