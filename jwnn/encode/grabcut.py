@@ -11,8 +11,9 @@ inside ``jax.jit`` and ``jax.vmap``: it goes through ``jax.pure_callback`` (``vm
 the host code on every frame (slow, no accelerator, no parallelism inside one call).
 
 OpenCV's GMM initialisation uses its global RNG: the host function seeds it with ``seed`` before
-every call, so results are reproducible. When GrabCut cannot run (a region with too few distinct
-colours, e.g. a flat image) the bits fall back to the retina rectangle itself (all 1 inside).
+every call, so results are reproducible. When GrabCut fails or finds no foreground at all (e.g. a
+flat region) the bits fall back to its prior, the retina rectangle itself (all 1 inside), so the
+tracker never sees an empty retina.
 The search margin must be at least one cell (GrabCut needs background pixels outside the rectangle).
 """
 from __future__ import annotations
@@ -42,6 +43,7 @@ def grabcut_host(region: np.ndarray, geom: Geometry, iterations: int, seed: int)
         bits = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
     except cv2.error:
         bits = np.zeros(img.shape[:2], bool)
+    if not bits.any():
         bits[y0:y1, x0:x1] = True
     return bits.astype(np.uint8)[..., None]
 

@@ -11,8 +11,8 @@ and the others are its rotations by 45 degrees. With ``S_k`` the sum of the k-th
 pixels and ``T`` the sum of the whole ring, the k-th response is ``5 S_k - 3 (T - S_k) = 8 S_k - 3 T``
 (shifted sums, no convolution). The filter works on the grey region (BT.601 weights, unrounded),
 replicates the border pixels, takes the maximum of the eight responses and divides it by 15, so a
-step edge of contrast ``c`` grey levels gives ``c`` on its brighter side (``9c/15`` on its darker side)
-and a flat area 0. Cells whose normalised response is ``>= threshold`` are edges (1).
+straight step edge of contrast ``c`` grey levels gives ``c`` on its darker side (``9c/15`` on its
+brighter side) and a flat area 0. Cells whose normalised response is ``>= threshold`` are edges (1).
 """
 from __future__ import annotations
 
