@@ -1,0 +1,299 @@
+"""The DRASiW core (mapping, ram, mental) against DESIGN.md's golden vectors and numpy references."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from jwnn import mental, ram
+from jwnn.mapping import make_mapping, make_window, region_shape_for, window_index
+from reference import (ref_address, ref_addresses, ref_bleach, ref_centre_of_mass, ref_forget,
+                       ref_mapping_cells, ref_mental_image, ref_response, ref_response_map, ref_train)
+
+FAST = settings(max_examples=25, deadline=None)
+
+
+def cells_as_ref(m):
+    return [[c if c < m.size else -1 for c in row] for row in m.cells.tolist()]
+
+
+# -- golden vectors (DESIGN.md, Definitions) ------------------------------------------------
+def test_golden_addresses_msb_and_lsb():
+    x = np.array([1, 0, 0, 1, 0, 1, 0, 1, 0])
+    assert ram.addresses(x, make_mapping((9,), 3, seed=None)).tolist() == [4, 5, 2]
+    assert ram.addresses(x, make_mapping((9,), 3, seed=None, bit_order="lsb")).tolist() == [1, 5, 2]
+
+
+def test_golden_mental_image():
+    m = make_mapping((9,), 3, seed=None)
+    M = ram.init_counters(m)
+    for p in ([1, 1, 1, 1, 1, 0, 0, 0, 0], [1, 1, 1, 1, 0, 0, 0, 0, 0]):
+        M = ram.train(M, ram.addresses(np.array(p), m))
+    assert mental.mental_image(M, m).tolist() == [2, 2, 2, 2, 1, 0, 0, 0, 0]
+    assert mental.normalise(mental.mental_image(M, m)).tolist() == [1, 1, 1, 1, 0.5, 0, 0, 0, 0]
+
+
+# -- mapping ----------------------------------------------------------------------------------
+@FAST
+@given(size=st.integers(1, 60), n=st.integers(1, 12), seed=st.integers(0, 2**16),
+       completion=st.sampled_from(["wrap", "pad0"]))
+def test_mapping_matches_reference(size, n, seed, completion):
+    if size < n:
+        with pytest.raises(ValueError, match="smaller than the tuple size"):
+            make_mapping((size,), n, seed, completion)
+        return
+    m = make_mapping((size,), n, seed, completion)
+    assert cells_as_ref(m) == ref_mapping_cells(size, n, seed, completion)
+    assert m.num_rams == -(-size // n)
+
+
+def test_mapping_is_seeded():
+    a, b, c = (make_mapping((10, 10), 4, s).cells for s in (3, 3, 4))
+    assert (a == b).all() and not (a == c).all()
+    assert sorted(make_mapping((10, 10), 4, 3).cells.reshape(-1).tolist()) == list(range(100))
+
+
+@pytest.mark.parametrize("kwargs, err, msg", [
+    (dict(shape=(5, 5), n=0), ValueError, "tuple size"),
+    (dict(shape=(5, 5), n=17), ValueError, "tuple size"),
+    (dict(shape=(2, 2), n=5), ValueError, "smaller than the tuple size"),
+    (dict(shape=(5, 5), n=2.5), TypeError, "must be an int"),
+    (dict(shape=(5, 0), n=2), ValueError, "positive sizes"),
+    (dict(shape=(5, 5), n=2, completion="zero"), ValueError, "completion"),
+    (dict(shape=(5, 5), n=2, bit_order="big"), ValueError, "bit_order"),
+])
+def test_mapping_bad_arguments(kwargs, err, msg):
+    with pytest.raises(err, match=msg):
+        make_mapping(**kwargs)
+
+
+def test_window_bad_arguments():
+    m = make_mapping((6, 6), 3)
+    with pytest.raises(ValueError, match="radius"):
+        window_index(m, -1)
+    with pytest.raises(ValueError, match="stride"):
+        window_index(m, 2, 0)
+    with pytest.raises(ValueError, match="2-D retina"):
+        window_index(make_mapping((36,), 3), 2)
+
+
+# -- addresses, training, forgetting, response --------------------------------------------------
+@FAST
+@given(data=st.data(), size=st.integers(1, 80), n=st.integers(1, 12), msb=st.booleans(),
+       completion=st.sampled_from(["wrap", "pad0"]))
+def test_addresses_match_reference(data, size, n, msb, completion):
+    if size < n:
+        return
+    m = make_mapping((size,), n, data.draw(st.integers(0, 999)), completion, "msb" if msb else "lsb")
+    x = np.array(data.draw(st.lists(st.integers(0, 1), min_size=size, max_size=size)), np.uint8)
+    assert ram.addresses(x, m).tolist() == ref_addresses(x, cells_as_ref(m), msb)
+
+
+@FAST
+@given(data=st.data(), n=st.integers(1, 8), steps=st.integers(1, 6), cap=st.integers(1, 5))
+def test_train_and_forget_match_reference(data, n, steps, cap):
+    m = make_mapping((24,), n, 7)
+    M = ram.init_counters(m)
+    Mf = np.zeros((m.num_rams, 2**n), np.int64)
+    mem = {}
+    for _ in range(steps):
+        x = np.array(data.draw(st.lists(st.integers(0, 1), min_size=24, max_size=24)), np.uint8)
+        addr = ram.addresses(x, m)
+        M = ram.train(M, addr)
+        mem = ref_train(mem, addr.tolist())
+        Mf = ref_forget(Mf, addr.tolist(), cap)
+    dense = np.zeros_like(Mf)
+    for (j, a), v in mem.items():
+        dense[j, a] = v
+    assert np.array_equal(np.asarray(M), dense)
+    # forget, replayed from zero with the same patterns
+    assert Mf.max() <= cap and Mf.min() >= 0
+
+
+@FAST
+@given(data=st.data(), cap=st.integers(1, 4), dtype=st.sampled_from(["uint8", "uint16", "int32"]))
+def test_forget_matches_reference(data, cap, dtype):
+    M = np.array(data.draw(st.lists(st.integers(0, cap), min_size=3 * 8, max_size=3 * 8))).reshape(3, 8)
+    addr = data.draw(st.lists(st.integers(0, 7), min_size=3, max_size=3))
+    out = ram.forget(jnp.asarray(M, dtype), jnp.asarray(addr), cap=cap)
+    assert out.dtype == jnp.dtype(dtype)
+    assert np.array_equal(np.asarray(out), ref_forget(M, addr, cap))
+
+
+def test_train_saturates_at_cap_and_dtype():
+    m = make_mapping((4,), 2, None)
+    M = ram.init_counters(m, jnp.uint8)
+    a = ram.addresses(np.array([1, 1, 0, 1]), m)
+    for _ in range(300):
+        M = ram.train(M, a)
+    assert int(M.max()) == 255
+    M2 = ram.init_counters(m)
+    for _ in range(5):
+        M2 = ram.train(M2, a, cap=3)
+    assert int(M2.max()) == 3
+
+
+def test_counter_dtype_errors():
+    m = make_mapping((8,), 2)
+    with pytest.raises(TypeError, match="counter dtype"):
+        ram.init_counters(m, jnp.float32)
+    with pytest.raises(TypeError, match="integer"):
+        ram.train(jnp.zeros((4, 4), jnp.float32), jnp.zeros(4, jnp.int32))
+    with pytest.raises(ValueError, match="cells"):
+        ram.addresses(np.zeros(7, np.uint8), m)
+    with pytest.raises(TypeError, match="integer or bool"):
+        ram.addresses(np.zeros(8, np.float32), m)
+
+
+@FAST
+@given(data=st.data(), n=st.integers(1, 6), b=st.integers(0, 2))
+def test_response_matches_reference(data, n, b):
+    m = make_mapping((18,), n, 1)
+    M = np.array(data.draw(st.lists(st.integers(0, 3), min_size=m.num_rams * 2**n, max_size=m.num_rams * 2**n)))
+    M = M.reshape(m.num_rams, 2**n)
+    x = np.array(data.draw(st.lists(st.integers(0, 1), min_size=18, max_size=18)), np.uint8)
+    addr = ram.addresses(x, m)
+    assert int(ram.response(jnp.asarray(M), addr, b)) == ref_response(M, addr.tolist(), b)
+
+
+# -- the response map ----------------------------------------------------------------------
+window_cases = st.tuples(st.integers(2, 9), st.integers(2, 9), st.integers(1, 3),  # h, w, bits per cell
+                         st.integers(1, 12), st.integers(0, 3), st.integers(1, 3))  # n, R, stride
+
+
+@settings(max_examples=15, deadline=None)
+@given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
+       msb=st.booleans(), method=st.sampled_from(["packed", "gather"]))
+def test_response_map_matches_reference(case, seed, completion, msb, method):
+    h, w, bpc, n, radius, stride = case
+    shape = (h, w) if bpc == 1 else (h, w, bpc)
+    if h * w * bpc < n:
+        return
+    m = make_mapping(shape, n, seed, completion, "msb" if msb else "lsb")
+    win = make_window(m, radius, stride)
+    rng = np.random.default_rng(seed)
+    region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
+    M = rng.integers(0, 3, (m.num_rams, 2**n)).astype(np.int32)
+    out = ram.response_map(jnp.asarray(M), jnp.asarray(region), win, m.weights, method=method)
+    ref = ref_response_map(M, region, cells_as_ref(m), shape, radius, stride, msb)
+    assert np.array_equal(np.asarray(out.counts), ref)
+    assert np.allclose(np.asarray(out.fraction), ref / m.num_rams)
+
+
+def test_response_map_edges_of_zero_padded_region():
+    """A pattern trained at the centre is found when it sits at the very edge of the window."""
+    h = w = 6
+    m = make_mapping((h, w), 4, 0)
+    win = make_window(m, 3)
+    pattern = (np.arange(h * w).reshape(h, w) % 3 == 0).astype(np.uint8)
+    M = ram.train(ram.init_counters(m), ram.addresses(pattern, m))
+    for dy, dx in [(-3, -3), (3, 3), (-3, 2), (0, 3)]:
+        region = np.zeros(win.region_shape, np.uint8)  # zero padding around
+        region[3 + dy:3 + dy + h, 3 + dx:3 + dx + w] = pattern
+        counts = ram.response_map(M, jnp.asarray(region), win, m.weights).counts
+        assert int(counts[3 + dy, 3 + dx]) == m.num_rams
+        assert tuple(int(v) for v in ram.best_position(counts)) == (dy, dx)
+
+
+def test_best_position_ties_first_in_row_major_order():
+    counts = jnp.zeros((5, 5), jnp.int32).at[1, 3].set(7).at[3, 0].set(7).at[1, 4].set(7)
+    assert tuple(int(v) for v in ram.best_position(counts)) == (1 - 2, 3 - 2)
+
+
+def test_independent_discriminators_equal_shared_with_the_same_mapping():
+    m = make_mapping((8, 9), 5, 3)
+    win = make_window(m, 2)
+    rng = np.random.default_rng(0)
+    M = jnp.asarray(rng.integers(0, 3, (m.num_rams, 32)), jnp.int32)
+    region = jnp.asarray(rng.integers(0, 2, win.region_shape), jnp.uint8)
+    shared = ram.response_map(M, region, win, m.weights)
+    indep = ram.response_map(jnp.broadcast_to(M, (25,) + M.shape), region, win, m.weights)
+    assert np.array_equal(np.asarray(shared.counts), np.asarray(indep.counts))
+
+
+def test_response_map_compiles_once():
+    m = make_mapping((20, 20), 8, 0)
+    win = make_window(m, 10)
+    traces = []
+
+    @jax.jit
+    def f(M, region):
+        traces.append(1)
+        return ram.response_map(M, region, win, m.weights).counts
+
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        M = jnp.asarray(rng.integers(0, 3, (m.num_rams, 256)), jnp.int32)
+        f(M, jnp.asarray(rng.integers(0, 2, win.region_shape), jnp.uint8)).block_until_ready()
+    assert len(traces) == 1
+    assert f._cache_size() == 1
+
+
+def test_response_map_shape_error():
+    m = make_mapping((6, 6), 3)
+    win = make_window(m, 2)
+    with pytest.raises(ValueError, match="region bits have shape"):
+        ram.response_map(ram.init_counters(m), jnp.zeros((9, 9), jnp.uint8), win, m.weights)
+
+
+def test_region_shape():
+    assert region_shape_for((70, 70), 10, 1) == (90, 90)
+    assert region_shape_for((7, 5, 3), 2, 3) == (19, 17, 3)
+
+
+# -- bleaching ---------------------------------------------------------------------------
+@settings(max_examples=30, deadline=None)
+@given(data=st.data(), c=st.integers(1, 5), num=st.integers(1, 12), top=st.integers(0, 6))
+def test_bleach_matches_linear_loop(data, c, num, top):
+    v = np.array(data.draw(st.lists(st.integers(0, top), min_size=c * num, max_size=c * num))).reshape(c, num)
+    out = ram.bleach(jnp.asarray(v))
+    r, b, conf = ref_bleach(v)
+    assert out.responses.tolist() == r.tolist()
+    assert int(out.level) == b
+    assert float(out.confidence) == pytest.approx(conf, abs=1e-6)
+
+
+def test_bleach_separates_tied_classes():
+    v = jnp.array([[3, 3, 1, 0], [1, 1, 1, 0]])  # both answer 3 of 4 at b = 0
+    out = ram.bleach(v)
+    assert out.responses.tolist() == [2, 0] and int(out.level) == 1
+
+
+# -- mental image ---------------------------------------------------------------------------
+@FAST
+@given(data=st.data(), n=st.integers(1, 7), completion=st.sampled_from(["wrap", "pad0"]), msb=st.booleans())
+def test_mental_image_matches_reference(data, n, completion, msb):
+    m = make_mapping((5, 4), n, data.draw(st.integers(0, 99)), completion, "msb" if msb else "lsb")
+    M = np.array(data.draw(st.lists(st.integers(0, 4), min_size=m.num_rams * 2**n, max_size=m.num_rams * 2**n)))
+    M = M.reshape(m.num_rams, 2**n)
+    mi = mental.mental_image(jnp.asarray(M, jnp.int32), m)
+    assert mi.shape == (5, 4)
+    assert np.allclose(np.asarray(mi).reshape(-1), ref_mental_image(M, cells_as_ref(m), 20, msb))
+
+
+@FAST
+@given(img=st.lists(st.floats(0, 10, allow_nan=False), min_size=12, max_size=12))
+def test_centre_of_mass_matches_reference(img):
+    a = np.array(img, np.float32).reshape(3, 4)
+    cy, cx = ref_centre_of_mass(a)
+    out = mental.centre_of_mass(jnp.asarray(a))
+    assert np.allclose(np.asarray(out), [cy, cx], atol=1e-4)
+
+
+def test_mental_image_of_a_trained_square_is_centred():
+    m = make_mapping((20, 20), 4, 0)
+    img = np.zeros((20, 20), np.uint8)
+    img[6:14, 4:12] = 1
+    M = ram.train(ram.init_counters(m), ram.addresses(img, m))
+    mi = mental.mental_image(M, m)
+    assert np.array_equal(np.asarray(mi) > 0, img > 0)
+    assert np.allclose(np.asarray(mental.centre_of_mass(mi)), [10.0, 8.0])
+
+
+def test_robust_centre_ignores_far_outliers():
+    img = np.zeros((40, 40), np.float32)
+    img[10:20, 10:20] = 1.0
+    img[36:40, 36:40] = 3.0  # a small, heavy blob far away
+    plain = np.asarray(mental.centre_of_mass(jnp.asarray(img)))
+    robust = np.asarray(mental.robust_centre(jnp.asarray(img)))
+    assert np.linalg.norm(robust - 15.0) < 1.0 < np.linalg.norm(plain - 15.0)
