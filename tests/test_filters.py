@@ -127,12 +127,12 @@ def test_jit_and_vmap(name):
 
 
 def test_eager_equals_jit():
-    f = make_filter("otsu")
+    f = make_filter("graycolour", levels=4)
     region, _ = disc_image(1)
     s = f.init(region, GEOM)
     bits, s2 = f.apply(s, region, GEOM)
     np.testing.assert_array_equal(bits, jit_apply(f)(s, region)[0])
-    assert bool(s2.invert) == bool(s.invert)
+    assert s2 == ()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -401,14 +401,14 @@ def test_otsu_polarity_stays_fixed():
 
 @PROP
 @given(
-    hnp.arrays(np.float32, (30, 3), elements=st.floats(0, 255, width=32)),
+    hnp.arrays(np.float32, (30, 3), elements=st.floats(-1e6, 1e6, width=32)),
     hnp.arrays(bool, 30),
 )
 def test_masked_median_matches_numpy(values, mask):
     med, n = jax.jit(masked_median)(values, mask)
     assert int(n) == mask.sum()
     ref = np.median(values[mask], axis=0) if mask.any() else np.zeros(3)
-    np.testing.assert_allclose(med, ref, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(med, ref, rtol=1e-6, atol=1e-6)
 
 
 def kalman_step_np(mean, var, region, box, tol, q, r):
@@ -577,7 +577,7 @@ def gray_planes_np(x, levels):
 def test_gray_planes_exhaustive_levels():
     values = np.broadcast_to(np.arange(256, dtype=np.float32)[:, None], (256, 3)).copy()
     for levels in itertools.chain(range(2, 18), [31, 32, 33, 100, 255, 256]):
-        ours = np.asarray(jax.jit(gray_colour_bits, static_argnums=1)(values, levels))
+        ours = np.asarray(gray_colour_bits(values, levels))  # eager: one compile for all levels
         np.testing.assert_array_equal(ours, gray_planes_np(values, levels), err_msg=f"levels={levels}")
         assert ours.shape[-1] == 3 * planes_for(levels) == make_filter("graycolour", levels=levels).bits_per_cell
 

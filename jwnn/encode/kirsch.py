@@ -39,14 +39,19 @@ def kirsch_kernels():
 
 
 def kirsch_response(g):
-    """``[H, W]`` grey -> ``[H, W]`` float32 max Kirsch response / 15 (replicated border)."""
+    """``[H, W]`` grey -> ``[H, W]`` float32 max Kirsch response / 15 (replicated border).
+
+    ``max_k (8 S_k - 3 T) = 8 max_k S_k - 3 T``, so only the largest run of three is needed.
+    """
     g = jnp.asarray(g, jnp.float32)
     h, w = g.shape
     p = jnp.pad(g, 1, mode="edge")  # [H+2, W+2]
-    ring = jnp.stack([p[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] for dy, dx in RING])  # [8, H, W]
-    total = jnp.sum(ring, axis=0)  # [H, W]
-    runs = ring + jnp.roll(ring, -1, axis=0) + jnp.roll(ring, -2, axis=0)  # [8, H, W] S_k
-    return jnp.max(8.0 * runs - 3.0 * total, axis=0) / NORM
+    ring = [p[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] for dy, dx in RING]  # 8 x [H, W]
+    total = sum(ring[1:], ring[0])  # [H, W] T
+    best = ring[0] + ring[1] + ring[2]  # [H, W] max_k S_k
+    for k in range(1, 8):
+        best = jnp.maximum(best, ring[k] + ring[(k + 1) % 8] + ring[(k + 2) % 8])
+    return (8.0 * best - 3.0 * total) / NORM
 
 
 def kirsch(threshold: float = 24.0) -> Filter:
