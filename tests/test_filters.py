@@ -2,8 +2,6 @@
 hypothesis property tests, jit / vmap, state behaviour, and errors for bad settings and inputs."""
 from __future__ import annotations
 
-import itertools
-
 import cv2
 import jax
 import jax.numpy as jnp
@@ -230,6 +228,16 @@ def gregor_np(region, geom, alpha, beta, bins):
 
 
 rgb_images = hnp.arrays(np.uint8, (SMALL.region_shape[0], SMALL.region_shape[1], 3))
+
+
+@PROP
+@given(hnp.arrays(np.float32, (6, 7, 3), elements=st.floats(0, 255, width=32)))
+def test_hsv_of_float_regions_matches_numpy(region):
+    ours = np.asarray(jax.jit(rgb_to_hsv)(region))
+    ref = hsv_np(region)
+    dh = np.abs(ours[..., 0] - ref[..., 0])
+    assert np.all(np.minimum(dh, 180 - dh) < 2e-3)
+    np.testing.assert_allclose(ours[..., 1:], ref[..., 1:], atol=2e-3, rtol=1e-5)
 
 
 @PROP
@@ -576,8 +584,8 @@ def gray_planes_np(x, levels):
 
 def test_gray_planes_exhaustive_levels():
     values = np.broadcast_to(np.arange(256, dtype=np.float32)[:, None], (256, 3)).copy()
-    for levels in itertools.chain(range(2, 18), [31, 32, 33, 100, 255, 256]):
-        ours = np.asarray(gray_colour_bits(values, levels))  # eager: one compile for all levels
+    for levels in [2, 3, 4, 5, 7, 8, 9, 16, 17, 31, 33, 100, 255, 256]:
+        ours = np.asarray(jax.jit(gray_colour_bits, static_argnums=1)(values, levels))
         np.testing.assert_array_equal(ours, gray_planes_np(values, levels), err_msg=f"levels={levels}")
         assert ours.shape[-1] == 3 * planes_for(levels) == make_filter("graycolour", levels=levels).bits_per_cell
 

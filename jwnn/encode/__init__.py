@@ -3,6 +3,16 @@
 Every filter is built by a factory taking its parameters as keyword settings and returns a
 :class:`~jwnn.encode.base.Filter` (``init(region, geom) -> fstate``,
 ``apply(fstate, region, geom) -> (bits, fstate')``); see :mod:`jwnn.encode.base`.
+
+Filters (name: settings with defaults -> bits per cell B, fstate):
+
+- ``gregor``: alpha=0.5, beta=0.8 (fractions in (0, 1]), bins=(16, 4, 4) -> B = 1, ``()``
+- ``otsu``: focus=0.5 -> B = 1, :class:`~jwnn.encode.otsu.OtsuState`
+- ``kalman``: tolerance=40, process_noise=4, measurement_noise=64, initial_variance=None,
+  focus=0.5 -> B = 1, :class:`~jwnn.encode.kalman.KalmanState`
+- ``kirsch``: threshold=24 (grey levels of step contrast) -> B = 1, ``()``
+- ``graycolour`` (alias ``graycode``): levels=8 -> B = 3 * ceil(log2 levels), ``()``
+- ``grabcut``: iterations=3, seed=0 -> B = 1, ``()``; runs on the host (``jittable=False``)
 """
 from __future__ import annotations
 

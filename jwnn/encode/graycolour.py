@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 
-import jax.numpy as jnp
 
 from jwnn.encode.base import Filter, prepare
 from jwnn.encode.codes import gray_bits, quantize
