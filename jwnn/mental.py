@@ -18,14 +18,33 @@ def address_bits(n: int, weights) -> np.ndarray:
     return ((a // np.asarray(weights)[None, :]) % 2).astype(np.float32)
 
 
+def inverse_cells(mapping: Mapping) -> np.ndarray:
+    """``[S, D]`` for every retina cell the tuple slots (flat ``j * n + k``) that read it.
+
+    ``D`` is the largest number of slots reading one cell (2 where ``wrap`` repeats cells); missing
+    entries point one past the last slot (a zero vote). Lets the back-projection be a gather.
+    """
+    flat = mapping.cells.reshape(-1)
+    slots = np.arange(flat.size)
+    real = flat < mapping.size
+    counts = np.bincount(flat[real], minlength=mapping.size)
+    depth = max(1, int(counts.max()))
+    inv = np.full((mapping.size, depth), flat.size, np.int32)
+    order = np.argsort(flat[real], kind="stable")
+    cells, sl = flat[real][order], slots[real][order]
+    first = np.searchsorted(cells, np.arange(mapping.size))
+    rank = np.arange(cells.size) - first[cells]
+    inv[cells, rank] = sl
+    return inv
+
+
 def mental_image(counters, mapping: Mapping) -> jax.Array:
     """Raw mental image in the retina's shape (float32)."""
     table = jnp.asarray(address_bits(mapping.n, mapping.weights))  # [2**n, n]
-    votes = counters.astype(jnp.float32) @ table  # [N, n]
-    mi = jnp.zeros(mapping.size + 1, jnp.float32).at[jnp.asarray(mapping.cells).reshape(-1)].add(
-        votes.reshape(-1)
-    )
-    return mi[:-1].reshape(mapping.shape)  # drop the pad0 cell
+    votes = counters.astype(jnp.float32) @ table  # [N, n] votes of every tuple slot
+    votes = jnp.concatenate([votes.reshape(-1), jnp.zeros((1,), jnp.float32)])
+    mi = votes[jnp.asarray(inverse_cells(mapping))].sum(-1)  # [S]
+    return mi.reshape(mapping.shape)
 
 
 def normalise(mi) -> jax.Array:
@@ -60,7 +79,22 @@ def tukey_weights(r, c):
     return jnp.where(jnp.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
 
 
-def robust_centre(mi, c: float = 3.0, iterations: int = 10) -> jax.Array:
+def weighted_median(values, weights, bins: int = 512):
+    """Weighted median of non-negative ``values`` by a ``bins``-bin histogram (loop- and sort-free).
+
+    Exact up to the bin width ``max(values) / bins``; returns the centre of the median bin.
+    """
+    values = values.reshape(-1)
+    weights = weights.reshape(-1)
+    top = jnp.maximum(values.max(), 1e-6)
+    idx = jnp.clip((values / top * bins).astype(jnp.int32), 0, bins - 1)
+    hist = jnp.zeros(bins, jnp.float32).at[idx].add(weights)
+    cum = jnp.cumsum(hist)
+    k = jnp.argmax(cum >= 0.5 * cum[-1])
+    return (k.astype(jnp.float32) + 0.5) * top / bins
+
+
+def robust_centre(mi, c: float = 3.0, iterations: int = 6) -> jax.Array:
     """Tukey biweight M-estimate of the MI centre ``(cy, cx)``, by iteratively reweighted means.
 
     Starts at the coordinate-wise weighted median (robust to half the mass being elsewhere); at each
@@ -70,25 +104,21 @@ def robust_centre(mi, c: float = 3.0, iterations: int = 10) -> jax.Array:
     """
     h, w = mi.shape
     wts = jnp.maximum(mi.astype(jnp.float32), 0.0)
-    yy, xx = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32) + 0.5, jnp.arange(w, dtype=jnp.float32) + 0.5, indexing="ij")
-    flat_w = wts.reshape(-1)
+    ys = jnp.arange(h, dtype=jnp.float32) + 0.5
+    xs = jnp.arange(w, dtype=jnp.float32) + 0.5
 
-    def weighted_median(values, weights):
-        order = jnp.argsort(values)
-        v, wv = values[order], weights[order]
-        cum = jnp.cumsum(wv)
-        idx = jnp.argmax(cum >= 0.5 * cum[-1])
-        return v[idx]
+    def median_1d(coords, mass):  # weighted median of a 1-D marginal
+        cum = jnp.cumsum(mass)
+        return coords[jnp.argmax(cum >= 0.5 * cum[-1])]
 
     def body(_, centre):
-        d = jnp.sqrt((yy - centre[0]) ** 2 + (xx - centre[1]) ** 2).reshape(-1)
-        spread = weighted_median(d, flat_w)
-        spread = jnp.maximum(spread, 1.0)
-        rw = flat_w * tukey_weights(d, c * spread)
+        d = jnp.sqrt((ys[:, None] - centre[0]) ** 2 + (xs[None, :] - centre[1]) ** 2)  # [h, w]
+        spread = jnp.maximum(weighted_median(d, wts), 1.0)
+        rw = wts * tukey_weights(d, c * spread)
         tot = rw.sum()
-        new = jnp.stack([(rw * yy.reshape(-1)).sum(), (rw * xx.reshape(-1)).sum()]) / jnp.where(tot > 0, tot, 1.0)
+        new = jnp.stack([(rw.sum(1) * ys).sum(), (rw.sum(0) * xs).sum()]) / jnp.where(tot > 0, tot, 1.0)
         return jnp.where(tot > 0, new, centre)
 
-    start = jnp.stack([weighted_median(yy.reshape(-1), flat_w), weighted_median(xx.reshape(-1), flat_w)])
-    start = jnp.where(flat_w.sum() > 0, start, jnp.array([h / 2, w / 2], jnp.float32))
+    start = jnp.stack([median_1d(ys, wts.sum(1)), median_1d(xs, wts.sum(0))])
+    start = jnp.where(wts.sum() > 0, start, jnp.array([h / 2, w / 2], jnp.float32))
     return jax.lax.fori_loop(0, iterations, body, start)

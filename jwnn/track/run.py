@@ -1,0 +1,94 @@
+"""Run the DRASiW tracker over a whole clip (host loop over frames, compiled step)."""
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from jwnn.clips.clip import Clip
+from jwnn.track.config import TrackerConfig
+from jwnn.track.tracker import StepOutput, start
+
+
+class TrackResult(NamedTuple):
+    """Per-frame outputs of a tracked clip (numpy, frame axis first) plus timings."""
+
+    outputs: StepOutput  # every field stacked over frames: box [T, 4], mental [T, h, w], ...
+    step_seconds: np.ndarray  # [T] time inside the tracker per frame (frame 0: init), decode excluded
+    decode_seconds: np.ndarray  # [T] time to read/decode each frame
+    compile_seconds: float  # first-call compilation of init + step (not in step_seconds)
+    config: TrackerConfig
+    retina: tuple
+
+    @property
+    def boxes(self) -> np.ndarray:
+        return self.outputs.box
+
+    @property
+    def fps(self) -> float:
+        """Frames per second inside the tracker (decode and compilation excluded)."""
+        return float(len(self.step_seconds) / max(self.step_seconds.sum(), 1e-12))
+
+    @property
+    def end_to_end_fps(self) -> float:
+        total = self.step_seconds.sum() + self.decode_seconds.sum()
+        return float(len(self.step_seconds) / max(total, 1e-12))
+
+
+def _to_numpy(tree):
+    return jax.tree_util.tree_map(np.asarray, tree)
+
+
+def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:
+    """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
+
+    ``keep_images=False`` drops the per-frame mental images, retinas and response maps (memory).
+    """
+    config = config or TrackerConfig()
+    n = len(clip)
+    t0 = time.perf_counter()
+    frame = clip.frame(0)
+    decode = [time.perf_counter() - t0]
+    tc = time.perf_counter()
+    trk, state = start(config, frame, clip.first_box)
+    first = trk.output(state)
+    jax.block_until_ready(first)
+    compile_s = time.perf_counter() - tc
+    outs = [_to_numpy(first)]
+    steps = [0.0]
+    bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
+    for i in bar:
+        t0 = time.perf_counter()
+        frame = clip.frame(i)
+        decode.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        state, out = trk.step(state, frame)
+        out = _to_numpy(out)  # waits for the step
+        dt = time.perf_counter() - t0
+        if i == 1:  # the first step compiles: count it as compilation, time a second call instead
+            compile_s += dt
+            t0 = time.perf_counter()
+            jax.block_until_ready(trk.step(state, frame))
+            dt = time.perf_counter() - t0
+        steps.append(dt)
+        if not keep_images:
+            out = out._replace(mental=out.mental[:0], retina=out.retina[:0], response_map=out.response_map[:0])
+        outs.append(out)
+    steps[0] = steps[1] if n > 1 else 0.0  # init costs about one step
+    stacked = StepOutput(*[np.stack(f) for f in zip(*outs)])
+    return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina)
+
+
+def summarize(result: TrackResult, clip: Clip) -> dict:
+    """The metrics of DESIGN.md for a tracked clip (TE from the MI centre), plus fps."""
+    from jwnn import metrics
+
+    out = metrics.summarize(result.boxes, clip.boxes, clip.valid, radius=result.config.radius,
+                            mi_centres=result.outputs.mi_centre, seconds=result.step_seconds)
+    out["te_robust"] = float(np.nanmean(np.where(
+        clip.valid, metrics.point_error(result.outputs.mi_centre_robust, clip.boxes), np.nan)))
+    out["end_to_end_fps"] = result.end_to_end_fps
+    return out
