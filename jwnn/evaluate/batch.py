@@ -1,0 +1,377 @@
+"""Batched DRASiW evaluation: one compiled step vmapped over clips, the clip axis sharded over devices.
+
+Representation. The tracker's state carries its geometry as traced values (box position, box size,
+real frame size; the cell size is box size / retina cells), so clips that share one retina grid
+``(h, w)`` in cells share one compiled step. A batch is therefore a *group*: one TrackerConfig, one
+retina grid, clips whose frames are zero-padded to the group's largest ``(H, W)`` (the real size in
+the state keeps the box inside the real frame and marks padded cells as outside), and clips padded to
+the longest clip with a mask (a masked lane keeps its state). Grids (``grid=``):
+
+- ``"exact"`` (default): group clips by their own grid ``config.retina_for(first box)``; every clip is
+  tracked exactly as alone (same cells, same mapping), one compilation per distinct grid.
+- ``"median"`` or ``(h, w)``: one grid for all clips (one compilation); each clip's cell size is its
+  box size / grid, per axis, so a clip whose own grid differs is resampled to other cells (anisotropic
+  for other aspect ratios) and its search range ``R * cell`` changes with it (smaller boxes get finer
+  cells and a shorter reach). That is the accuracy cost; ``experiments/evaluate_all.py`` measures it.
+
+Sharding: the lane axis of every array (state leaves, frames, mask) is sharded over a 1-D
+``jax.sharding.Mesh`` of the local devices (axis ``"clips"``) with ``NamedSharding`` under ``jit``;
+the lane count is padded to a multiple of the device count with masked dummy lanes. Several hosts:
+:func:`initialize` (``jax.distributed.initialize``) and :func:`process_share` (clips split by
+``jax.process_index()``); each process runs its share on its own devices and writes its results
+into the shared output folder, which the report then gathers.
+
+Frames of all clips are decoded once per time step (in threads, one step ahead) and shared by every
+group, so a sweep over K settings decodes each frame once. Timing: a group's step time is shared
+equally by its active clips; a clip's ``fps`` = frames / its share (compilation excluded).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from tqdm.auto import tqdm
+
+from jwnn.clips import Clip
+from jwnn.track import TrackerConfig, build
+
+AXIS = "clips"
+GRIDS = ("exact", "median")
+
+
+@dataclass
+class Group:
+    """One compiled batch: a tracker name (results folder), a config, a retina grid and its clips."""
+
+    name: str
+    config: TrackerConfig
+    retina: tuple  # (h, w) cells
+    clips: list  # indices into the clip list
+    grid: str = "exact"
+    lanes: int = 0  # clips + dummy lanes (multiple of the device count)
+    compile_seconds: float = 0.0
+    step_seconds: float = 0.0
+    frames: int = 0
+    error: str | None = None
+
+
+class BatchClipResult(NamedTuple):
+    """One clip's track from a batched run."""
+
+    boxes: np.ndarray  # [T, 4]
+    mi_centres: np.ndarray  # [T, 2]
+    seconds: float  # this clip's share of the group's step time (compilation excluded)
+    group: Group
+
+
+def natural_retina(config: TrackerConfig, clip: Clip) -> tuple:
+    return config.retina_for(clip.first_box[2:])
+
+
+def common_retina(config: TrackerConfig, clips: Sequence[Clip], grid) -> tuple:
+    """The one grid of a ``"median"`` or ``(h, w)`` batch."""
+    if isinstance(grid, str):
+        if grid != "median":
+            raise ValueError(f"grid must be 'exact', 'median' or (h, w); got {grid!r}")
+        r = np.array([natural_retina(config, c) for c in clips])
+        return (int(np.round(np.median(r[:, 0]))), int(np.round(np.median(r[:, 1]))))
+    g = tuple(int(v) for v in grid)
+    if len(g) != 2 or min(g) < 1:
+        raise ValueError(f"a grid (h, w) is two positive cell counts; got {grid!r}")
+    return g
+
+
+def plan_groups(clips: Sequence[Clip], config: TrackerConfig, *, name: str = "drasiw", grid="exact",
+                indices: Sequence[int] | None = None) -> list[Group]:
+    """Groups for one config over ``clips`` (``indices``: which of them; default all)."""
+    idx = list(range(len(clips))) if indices is None else list(indices)
+    if not idx:
+        return []
+    if isinstance(grid, str) and grid == "exact":
+        by: dict[tuple, list] = {}
+        for i in idx:
+            by.setdefault(natural_retina(config, clips[i]), []).append(i)
+        return [Group(name, config, r, ix, "exact") for r, ix in by.items()]
+    r = common_retina(config, [clips[i] for i in idx], grid)
+    return [Group(name, config, r, idx, "median" if grid == "median" else f"{r[0]}x{r[1]}")]
+
+
+# ----------------------------------------------------------------------------- multi-host helpers
+def initialize(coordinator: str | None = None, num_processes: int | None = None,
+               process_id: int | None = None) -> None:
+    """``jax.distributed.initialize`` once (no-op for a single process or when already done)."""
+    if num_processes is None or num_processes <= 1:
+        return
+    from jax._src import distributed  # the public call raises when called twice
+
+    if distributed.global_state.client is not None:
+        return
+    jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
+                               process_id=process_id)
+
+
+def process_share(items: Sequence) -> list:
+    """This process's share of ``items``: every ``process_count``-th starting at ``process_index``."""
+    return list(items)[jax.process_index()::jax.process_count()]
+
+
+def barrier(name: str, timeout_s: float = 3600.0) -> None:
+    """Wait until every process reaches ``name`` (no-op for one process)."""
+    if jax.process_count() <= 1:
+        return
+    from jax._src import distributed
+
+    distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
+
+
+# ----------------------------------------------------------------------------- compiled group functions
+def _mesh(devices) -> Mesh:
+    return Mesh(np.array(list(devices)), (AXIS,))
+
+
+def _compiled(group: Group, mesh: Mesh):
+    trk = build(group.config, group.retina)
+    sh = NamedSharding(mesh, PartitionSpec(AXIS))
+
+    def init1(frame, box, hw):
+        state = trk.init(frame, box, hw)
+        o = trk.output(state)
+        return state, o.box, o.mi_centre
+
+    def step1(state, frame, m):
+        new, o = trk.step(state, frame)
+        kept = jax.tree_util.tree_map(lambda a, b: jnp.where(m, a, b), new, state)
+        return kept, o.box, o.mi_centre
+
+    vinit = jax.jit(jax.vmap(init1), in_shardings=(sh, sh, sh), out_shardings=sh)
+    vstep = jax.jit(jax.vmap(step1), in_shardings=(sh, sh, sh), out_shardings=sh)
+    return trk, vinit, vstep, sh
+
+
+# ----------------------------------------------------------------------------- the lockstep run
+def run_groups(
+    clips: Sequence[Clip],
+    groups: Sequence[Group],
+    *,
+    devices=None,
+    progress: bool = True,
+    on_done: Callable[[Group, int, BatchClipResult], None] | None = None,
+    on_fail: Callable[[Group, int, BaseException | str], None] | None = None,
+    threads: int | None = None,
+) -> dict[tuple[str, str], BatchClipResult]:
+    """Run every group in lockstep over time; returns ``{(group.name, clip.name): result}``.
+
+    ``on_done(group, clip_index, result)`` is called as soon as a clip's last frame is tracked;
+    ``on_fail(group, clip_index, error)`` when a clip fails (its frame does not decode, or its
+    group does not compile or run); the other clips go on.
+    """
+    devices = list(jax.local_devices() if devices is None else devices)
+    mesh = _mesh(devices)
+    nd = len(devices)
+    groups = [g for g in groups if g.clips]
+    lengths = np.array([len(c) for c in clips])
+    failed: set[int] = set()  # clip indices whose frames failed
+    results: dict[tuple[str, str], BatchClipResult] = {}
+    if not groups:
+        return results
+
+    def fail(g, ci, e):
+        if on_fail is not None:
+            on_fail(g, ci, e)
+
+    live = []  # (group, compiled, padded clip index list, per-lane buffers)
+    for g in groups:
+        lanes = g.clips + [g.clips[0]] * (-len(g.clips) % nd)
+        g.lanes = len(lanes)
+        try:
+            comp = _compiled(g, mesh)
+        except Exception as e:  # noqa: BLE001
+            g.error = f"{type(e).__name__}: {e}"
+            for ci in g.clips:
+                fail(g, ci, e)
+            continue
+        H = max(clips[ci].frame_shape[0] for ci in g.clips)
+        W = max(clips[ci].frame_shape[1] for ci in g.clips)
+        T = int(max(lengths[ci] for ci in g.clips))
+        real = np.arange(len(lanes)) < len(g.clips)
+        buf = dict(boxes=np.full((len(lanes), T, 4), np.nan), mi=np.full((len(lanes), T, 2), np.nan),
+                   share=np.zeros(len(lanes)), state=None, H=H, W=W, T=T, real=real, lanes=lanes)
+        live.append((g, comp, buf))
+    T_all = max(b["T"] for _, _, b in live) if live else 0
+    needed = sorted({ci for g, _, _ in live for ci in g.clips})
+
+    def decode(ci, t):
+        if t >= lengths[ci] or ci in failed:
+            return ci, None
+        try:
+            return ci, clips[ci].frame(t)
+        except Exception as e:  # noqa: BLE001
+            return ci, e
+
+    pool = ThreadPoolExecutor(max_workers=threads or min(4, os.cpu_count() or 1))
+    submit = lambda t: [pool.submit(decode, ci, t) for ci in needed] if t < T_all else []
+    pending = submit(0)
+    bar = tqdm(total=sum(int(lengths[ci]) for g, _, _ in live for ci in g.clips), desc="batch",
+               unit="frame", disable=not progress)
+    try:
+        for t in range(T_all):
+            frames = {}
+            for f in pending:
+                ci, fr = f.result()
+                if isinstance(fr, BaseException):
+                    failed.add(ci)
+                    for g, _, _ in live:
+                        if ci in g.clips and g.error is None:
+                            fail(g, ci, fr)
+                elif fr is not None:
+                    frames[ci] = fr
+            pending = submit(t + 1)  # decode the next frames while this step runs
+            for g, (trk, vinit, vstep, sh), buf in live:
+                if g.error is not None or t >= buf["T"]:
+                    continue
+                lanes = buf["lanes"]
+                batch = np.zeros((len(lanes), buf["H"], buf["W"], 3), np.uint8)
+                mask = np.zeros(len(lanes), bool)
+                for k, ci in enumerate(lanes):
+                    fr = frames.get(ci)
+                    if fr is not None:
+                        batch[k, : fr.shape[0], : fr.shape[1]] = fr
+                        mask[k] = buf["real"][k]
+                active = int(mask.sum())
+                try:
+                    t0 = time.perf_counter()
+                    if t == 0:
+                        boxes0 = np.stack([clips[ci].first_box for ci in lanes]).astype(np.float32)
+                        hw = np.array([clips[ci].frame_shape for ci in lanes], np.float32)
+                        state, box, mi = vinit(batch, boxes0, hw)
+                        box, mi = np.asarray(box), np.asarray(mi)
+                        g.compile_seconds += time.perf_counter() - t0
+                    else:
+                        state, box, mi = vstep(buf["state"], batch, mask)
+                        box, mi = np.asarray(box), np.asarray(mi)
+                        dt = time.perf_counter() - t0
+                        if t == 1:  # compiled on this call: time a second (pure) call instead
+                            g.compile_seconds += dt
+                            t0 = time.perf_counter()
+                            jax.block_until_ready(vstep(buf["state"], batch, mask))
+                            dt = time.perf_counter() - t0
+                        g.step_seconds += dt
+                        g.frames += active
+                        if active:
+                            buf["share"][mask] += dt / active
+                except Exception as e:  # noqa: BLE001 - the group fails, the others go on
+                    g.error = f"{type(e).__name__}: {e}"
+                    for ci in g.clips:
+                        if ci not in failed:
+                            fail(g, ci, e)
+                    continue
+                buf["state"] = state
+                buf["boxes"][mask, t] = box[mask]
+                buf["mi"][mask, t] = mi[mask]
+                bar.update(active)
+                for k in np.flatnonzero(mask):
+                    ci = lanes[k]
+                    if t == lengths[ci] - 1:
+                        T = int(lengths[ci])
+                        r = BatchClipResult(buf["boxes"][k, :T].copy(), buf["mi"][k, :T].copy(),
+                                            float(buf["share"][k]), g)
+                        results[(g.name, clips[ci].name)] = r
+                        if on_done is not None:
+                            on_done(g, ci, r)
+    finally:
+        for f in pending:
+            f.cancel()
+        pool.shutdown(wait=True)
+        bar.close()
+    return results
+
+
+def run_batch(clips: Sequence[Clip], config: TrackerConfig | None = None, *, name: str = "drasiw",
+              grid="exact", devices=None, progress: bool = True, on_done=None, on_fail=None):
+    """One config over ``clips``, batched (see the module doc for ``grid``)."""
+    config = config or TrackerConfig()
+    groups = plan_groups(clips, config, name=name, grid=grid)
+    return run_groups(clips, groups, devices=devices, progress=progress, on_done=on_done, on_fail=on_fail)
+
+
+# ----------------------------------------------------------------------------- with result files
+def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray, dict]:
+    """The runner's JSON record for a batched clip (metrics, timing, settings, batch layout)."""
+    from jwnn.evaluate.runner import SR_RADIUS, clip_metrics
+
+    m = clip_metrics(r.boxes, clip, r.mi_centres)
+    per_frame = m.pop("per_frame")
+    T = len(clip)
+    fps = (T - 1) / r.seconds if T > 1 and r.seconds > 0 else float("nan")
+    m["fps"] = fps
+    cell = (float(clip.first_box[3]) / group.retina[0], float(clip.first_box[2]) / group.retina[1])
+    rec = {"mode": "batch", "sr_radius": SR_RADIUS, "metrics": m,
+           "timing": {"fps": fps, "track_seconds": r.seconds,
+                      "group_compile_seconds": group.compile_seconds},
+           "per_frame": per_frame, "settings": group.config.to_dict(),
+           "batch": {"grid": group.grid, "retina": list(group.retina), "cell": list(cell),
+                     "natural_retina": list(natural_retina(group.config, clip)),
+                     "lanes": group.lanes, "devices": jax.local_device_count(),
+                     "process": jax.process_index(), "processes": jax.process_count()}}
+    return r.boxes, rec
+
+
+def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resume: bool = True,
+                    devices=None, progress: bool = True) -> dict[str, dict[str, dict]]:
+    """:func:`run_groups` writing each clip's result files as it finishes (runner layout), resuming
+    (complete clips are dropped from the groups first) and recording failures."""
+    from jwnn.evaluate import runner
+
+    records: dict[str, dict[str, dict]] = {}
+    todo = []
+    for g in groups:
+        keep = []
+        for ci in g.clips:
+            c = clips[ci]
+            if resume and runner.is_complete(out, g.name, c.name, len(c)):
+                records.setdefault(g.name, {})[c.name] = runner.read_record(out, g.name, c.name)
+            else:
+                keep.append(ci)
+        if keep:
+            todo.append(Group(g.name, g.config, g.retina, keep, g.grid))
+
+    def done(g, ci, r):
+        boxes, rec = record_for(g, clips[ci], r)
+        records.setdefault(g.name, {})[clips[ci].name] = runner.write_result(out, g.name, clips[ci], boxes, rec)
+
+    def failed(g, ci, e):
+        records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e)
+
+    run_groups(clips, todo, devices=devices, progress=progress, on_done=done, on_fail=failed)
+    return records
+
+
+def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *, name: str = "drasiw",
+                   grid="exact", resume: bool = True, devices=None, progress: bool = True,
+                   distributed: bool = False) -> dict[str, dict[str, dict]]:
+    """Batched DRASiW evaluation of ``clips`` (Clip objects or paths) into ``out``.
+
+    ``distributed=True``: this process takes only its :func:`process_share` of the clips (call
+    :func:`initialize` first); the others write theirs into the same ``out``.
+    """
+    from jwnn.evaluate import runner
+
+    config = config or TrackerConfig()
+    if distributed:
+        clips = process_share(clips)
+    records: dict[str, dict[str, dict]] = {name: {}}
+    loaded = runner.load_clips(clips, lambda cn, e: records[name].__setitem__(
+        cn, runner.write_failure(out, name, cn, e)))
+    groups = plan_groups(loaded, config, name=name, grid=grid)
+    for k, v in evaluate_groups(out, loaded, groups, resume=resume, devices=devices,
+                                progress=progress).items():
+        records.setdefault(k, {}).update(v)
+    return records

@@ -1,0 +1,292 @@
+"""Run trackers over clips, one clip at a time, writing each result as it finishes.
+
+Layout under ``out``:
+
+- ``results/<tracker>/<clip>.txt``: one ``x,y,w,h`` line per frame (the frames' own convention: OTB
+  clips stay 1-based, as their truth is).
+- ``results/<tracker>/<clip>.json``: status, metrics (:func:`clip_metrics`), timing, per-frame CE /
+  IoU / TE, the tracker's settings; a failed clip has ``status: "failed"`` and its error.
+
+Both files are written atomically (temporary file + rename), the JSON last, so a run that is
+interrupted leaves every clip either complete or absent; ``resume=True`` skips complete clips
+(:func:`is_complete`) and retries failed ones. A clip that fails (unreadable, tracker error) is
+recorded and the run goes on.
+
+Metrics (DESIGN.md): one definition for every tracker, with the SR threshold ``k = (w0 + h0) / 4 +
+SR_RADIUS`` using the paper's R = 10 for all trackers and all settings, so SR is comparable across
+trackers and sweep settings. fps = updated frames / seconds inside ``update`` (decode, ``init`` and
+compilation excluded; ``init_seconds`` is reported beside it); ``end_to_end_fps`` adds decoding.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable, Iterable, NamedTuple, Sequence
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from jwnn import metrics
+from jwnn.clips import Clip, load_clip
+from jwnn.interface import as_box
+
+SR_RADIUS = 10  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
+RESULTS = "results"
+
+
+class ClipRun(NamedTuple):
+    """What one tracker produced on one clip."""
+
+    boxes: np.ndarray  # [T, 4] (x, y, w, h), frame 0 = the given box
+    mi_centres: np.ndarray | None  # [T, 2] mental-image centres (DRASiW) or None
+    update_seconds: np.ndarray  # [T] seconds inside update (frame 0: 0, it is the init)
+    decode_seconds: np.ndarray  # [T] seconds decoding each frame
+    init_seconds: float  # seconds inside init (includes any compilation)
+
+
+# ----------------------------------------------------------------------------- metrics and files
+def _finite(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def clip_metrics(boxes, clip: Clip, mi_centres=None) -> dict:
+    """The harness metrics of ``boxes [T, 4]`` on ``clip``: sr, precision20, auc, te (MI centre when
+    given, else CE), te_until_failure, ce, frames (valid), and per-frame ``ce`` / ``iou`` / ``te``."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    if boxes.shape != (len(clip), 4):
+        raise ValueError(f"{clip.name}: {boxes.shape} boxes for {len(clip)} frames (expected [T, 4])")
+    m = metrics.summarize(boxes, clip.boxes, clip.valid, radius=SR_RADIUS, mi_centres=mi_centres,
+                          first_box=clip.first_box)
+    ce = metrics.centre_error(boxes, clip.boxes)
+    te = ce if mi_centres is None else metrics.point_error(mi_centres, clip.boxes)
+    per_frame = {"ce": ce, "iou": metrics.iou(boxes, clip.boxes), "te": te}
+    m["per_frame"] = {k: [_finite(v) if ok else None for v, ok in zip(a, clip.valid)]
+                      for k, a in per_frame.items()}
+    return m
+
+
+def timing(run: ClipRun) -> dict:
+    T = len(run.boxes)
+    track_s = float(np.sum(run.update_seconds))
+    dec_s = float(np.sum(run.decode_seconds))
+    fps = (T - 1) / track_s if T > 1 and track_s > 0 else float("nan")
+    e2e = (T - 1) / (track_s + dec_s) if T > 1 and track_s + dec_s > 0 else float("nan")
+    return {"fps": fps, "end_to_end_fps": e2e, "init_seconds": float(run.init_seconds),
+            "track_seconds": track_s, "decode_seconds": dec_s}
+
+
+def result_paths(out, tracker: str, clip: str) -> tuple[Path, Path]:
+    """``(boxes .txt, record .json)`` of one tracker on one clip."""
+    d = Path(out) / RESULTS / tracker
+    return d / f"{clip}.txt", d / f"{clip}.json"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _clean(obj):
+    """JSON-safe: NaN/inf -> None, numpy -> python."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return _finite(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_boxes(path: Path, boxes) -> None:
+    b = np.asarray(boxes, dtype=np.float64)
+    _atomic_write(path, "".join(f"{x:.4f},{y:.4f},{w:.4f},{h:.4f}\n" for x, y, w, h in b))
+
+
+def read_boxes_file(path) -> np.ndarray:
+    """The ``[T, 4]`` boxes of a result ``.txt``."""
+    rows = [l for l in Path(path).read_text().splitlines() if l.strip()]
+    return np.array([[float(v) for v in l.split(",")] for l in rows], dtype=np.float64).reshape(-1, 4)
+
+
+def write_result(out, tracker: str, clip: Clip, boxes, record: dict) -> dict:
+    """Write the boxes and the JSON record (status ok) of one finished clip; returns the record."""
+    txt, js = result_paths(out, tracker, clip.name)
+    write_boxes(txt, boxes)
+    rec = {"tracker": tracker, "clip": clip.name, "status": "ok", "frames": len(clip), **record}
+    _atomic_write(js, json.dumps(_clean(rec), indent=1))
+    return rec
+
+
+def write_failure(out, tracker: str, clip_name: str, error: BaseException | str) -> dict:
+    """Record a failed clip (the error and its traceback) and remove any stale boxes file."""
+    txt, js = result_paths(out, tracker, clip_name)
+    if isinstance(error, BaseException):
+        msg = f"{type(error).__name__}: {error}"
+        tb = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+    else:
+        msg, tb = str(error), ""
+    rec = {"tracker": tracker, "clip": clip_name, "status": "failed", "error": msg, "traceback": tb}
+    if txt.exists():
+        txt.unlink()
+    _atomic_write(js, json.dumps(rec, indent=1))
+    return rec
+
+
+def read_record(out, tracker: str, clip: str) -> dict | None:
+    _, js = result_paths(out, tracker, clip)
+    if not js.is_file():
+        return None
+    try:
+        return json.loads(js.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def is_complete(out, tracker: str, clip: str, n_frames: int | None = None) -> bool:
+    """True when the clip's record says ok and its boxes file has every frame."""
+    rec = read_record(out, tracker, clip)
+    if rec is None or rec.get("status") != "ok":
+        return False
+    txt, _ = result_paths(out, tracker, clip)
+    if not txt.is_file():
+        return False
+    n = rec.get("frames") if n_frames is None else n_frames
+    try:
+        return len(read_boxes_file(txt)) == n
+    except (OSError, ValueError):
+        return False
+
+
+# ----------------------------------------------------------------------------- one tracker, one clip
+def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
+    """Run an ``init`` / ``update`` tracker over ``clip`` from its first box, timing each call."""
+    T = len(clip)
+    boxes = np.empty((T, 4), np.float64)
+    upd, dec = np.zeros(T), np.zeros(T)
+    t0 = time.perf_counter()
+    frame = clip.frame(0)
+    dec[0] = time.perf_counter() - t0
+    box = as_box(clip.first_box)
+    t0 = time.perf_counter()
+    tracker.init(frame, box)
+    init_s = time.perf_counter() - t0
+    boxes[0] = box
+    has_mi = hasattr(tracker, "mi_centre")
+    mis = np.empty((T, 2), np.float64) if has_mi else None
+    if has_mi:
+        mis[0] = tracker.mi_centre
+    name = getattr(tracker, "name", type(tracker).__name__)
+    for i in tqdm(range(1, T), desc=f"{name} {clip.name}", unit="frame", disable=not progress, leave=False):
+        t0 = time.perf_counter()
+        frame = clip.frame(i)
+        dec[i] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b = tracker.update(frame)
+        upd[i] = time.perf_counter() - t0
+        boxes[i] = np.asarray(b, dtype=np.float64).reshape(4)
+        if has_mi:
+            mis[i] = tracker.mi_centre
+    return ClipRun(boxes, mis, upd, dec, init_s)
+
+
+def settings_of(tracker) -> dict | None:
+    cfg = getattr(tracker, "config", None)
+    if cfg is None:
+        return None
+    if hasattr(cfg, "to_dict"):
+        return cfg.to_dict()
+    try:
+        return dict(cfg)
+    except (TypeError, ValueError):
+        return {"repr": repr(cfg)}
+
+
+def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False) -> dict:
+    """Track, score and write one clip; returns its record."""
+    run = track_clip(tracker, clip, progress=progress)
+    m = clip_metrics(run.boxes, clip, run.mi_centres)
+    per_frame = m.pop("per_frame")
+    t = timing(run)
+    m["fps"] = t["fps"]
+    rec = {"mode": "single", "sr_radius": SR_RADIUS, "metrics": m, "timing": t,
+           "per_frame": per_frame, "settings": settings_of(tracker)}
+    return write_result(out, name, clip, run.boxes, rec)
+
+
+# ----------------------------------------------------------------------------- many trackers, many clips
+def load_clips(clips: Iterable, on_error: Callable[[str, BaseException], None]) -> list[Clip]:
+    """Load each entry (a Clip, or a path for :func:`jwnn.clips.load_clip`); failures go to on_error."""
+    out = []
+    for c in clips:
+        if isinstance(c, Clip):
+            out.append(c)
+            continue
+        try:
+            out.append(load_clip(c))
+        except Exception as e:  # noqa: BLE001 - recorded, the rest go on
+            on_error(Path(c).name, e)
+    return out
+
+
+def run(
+    trackers: Sequence,
+    clips: Sequence,
+    out,
+    *,
+    config=None,
+    seed: int = 0,
+    resume: bool = True,
+    progress: bool = True,
+) -> dict[str, dict[str, dict]]:
+    """Run every tracker on every clip (one at a time), writing results as each clip finishes.
+
+    Args:
+      trackers: names of :mod:`jwnn.evaluate.registry`, or ``(name, factory)`` pairs where
+        ``factory()`` returns a fresh tracker (one per clip).
+      clips: Clip objects or paths (``load_clip``).
+      out: output folder (``results/`` is created under it).
+      config: settings for the registry's factories (the DRASiW TrackerConfig or dict).
+      resume: skip clips already complete in ``out``.
+
+    Returns ``{tracker: {clip: record}}`` (records of skipped clips are read back from disk).
+    """
+    from jwnn.evaluate import registry
+
+    entries = []
+    for t in trackers:
+        if isinstance(t, str):
+            entries.append((registry.get(t).name, lambda t=t: registry.make(t, config=config, seed=seed)))
+        else:
+            entries.append(tuple(t))
+    results: dict[str, dict[str, dict]] = {n: {} for n, _ in entries}
+
+    def load_failed(clip_name, e):
+        for n, _ in entries:
+            results[n][clip_name] = write_failure(out, n, clip_name, e)
+
+    loaded = load_clips(clips, load_failed)
+    jobs = [(n, f, c) for n, f in entries for c in loaded]
+    bar = tqdm(jobs, desc="eval", unit="clip", disable=not progress)
+    for name, factory, clip in bar:
+        bar.set_postfix_str(f"{name} {clip.name}")
+        if resume and is_complete(out, name, clip.name, len(clip)):
+            results[name][clip.name] = read_record(out, name, clip.name)
+            continue
+        try:
+            results[name][clip.name] = evaluate_clip(out, name, factory(), clip, progress=progress)
+        except KeyboardInterrupt:
+            raise
+        except Exception as e:  # noqa: BLE001 - recorded, the rest go on
+            results[name][clip.name] = write_failure(out, name, clip.name, e)
+    return results
