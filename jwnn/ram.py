@@ -132,20 +132,56 @@ def pack_region(region_bits, window: Window):
     return jnp.concatenate([acc.reshape(-1), jnp.zeros((1,), jnp.uint32)])
 
 
-def packed_addresses(region_bits, window: Window, weights):
-    """``[N, 2R+1, 2R+1]`` addresses at every window position, from the packed region.
+def _packed_counts(counters, region_bits, window: Window, weights, threshold, counters_batched: bool):
+    """``[B, 2R+1, 2R+1]`` response counts of a batch of regions ``[B, ...]`` (explicit batch).
 
-    Equal to :func:`window_addresses` (transposed), but gathers ``2R+1`` times fewer values: one
-    word per (bit, tuple, dy) and the horizontal positions unpacked with shifts.
+    Everything is flat gathers with the batch folded into the indices, which XLA runs much faster
+    than gathers with batching dimensions. ``counters``: ``[B, N, 2**n]`` when ``counters_batched``
+    else one shared ``[N, 2**n]``.
     """
-    words = pack_region(region_bits, window).at[jnp.asarray(window.words)].get(mode="clip")  # [n, N, dy]
+    b = region_bits.shape[0]
+    packed = jax.vmap(lambda x: pack_region(x, window))(region_bits)  # [B, L] elementwise, no gathers
+    length = packed.shape[1]
+    idx = jnp.asarray(window.words)[None] + (jnp.arange(b, dtype=jnp.int32) * length)[:, None, None, None]
+    words = packed.reshape(-1).at[idx].get(mode="clip")  # [B, n, N, dy]
     dxs = jnp.arange(window.side, dtype=jnp.uint32)
     addr = None
-    for k in range(words.shape[0]):  # static unroll over the n bits of a tuple
+    for k in range(words.shape[1]):  # static unroll over the n bits of a tuple
         place = int(weights[k]).bit_length() - 1
-        term = ((words[k][..., None] >> dxs) & 1).astype(jnp.int32) << place  # [N, dy, dx]
+        term = ((words[:, k, :, :, None] >> dxs) & 1).astype(jnp.int32) << place  # [B, N, dy, dx]
         addr = term if addr is None else addr | term
-    return addr
+    num, locs = counters.shape[-2], counters.shape[-1]
+    offs = (jnp.arange(num, dtype=jnp.int32) * locs)[None, :, None, None]
+    if counters_batched:
+        offs = offs + (jnp.arange(b, dtype=jnp.int32) * num * locs)[:, None, None, None]
+    vals = counters.reshape(-1).at[addr + offs].get(mode="clip")  # [B, N, dy, dx]
+    return (vals > threshold).sum(1, dtype=jnp.int32)  # [B, dy, dx]
+
+
+def packed_counts(counters, region_bits, window: Window, weights, threshold=0):
+    """``[2R+1, 2R+1]`` counts with the packed kernel.
+
+    Under ``jax.vmap`` the batch runs as a compiled loop over its items (``lax.map``): each item's
+    working set (packed words, addresses, one memory) then stays in cache, which on a CPU is
+    several times faster than one wide batched gather over all memories at once.
+    """
+    weights = tuple(int(v) for v in np.asarray(weights))
+
+    @jax.custom_batching.custom_vmap
+    def counts(c, bits):
+        return _packed_counts(c, bits[None], window, weights, threshold, False)[0]
+
+    @counts.def_vmap
+    def _batched(axis_size, in_batched, c, bits):
+        c_batched, bits_batched = in_batched
+        if not bits_batched:
+            bits = jnp.broadcast_to(bits, (axis_size,) + bits.shape)
+        if not c_batched:
+            return jax.lax.map(lambda x: _packed_counts(c, x[None], window, weights, threshold, False)[0], bits), True
+        one = lambda cx: _packed_counts(cx[0], cx[1][None], window, weights, threshold, False)[0]
+        return jax.lax.map(one, (c, bits)), True
+
+    return counts(counters, region_bits)
 
 
 def response_map(counters, region_bits, window: Window, weights, threshold=0, method: str = "auto") -> ResponseMap:
@@ -169,10 +205,7 @@ def response_map(counters, region_bits, window: Window, weights, threshold=0, me
     if method == "packed":
         if not shared or window.words is None:
             raise ValueError("the packed kernel needs shared counters [N, 2**n] and R <= 15")
-        addr = packed_addresses(region_bits, window, weights)  # [N, dy, dx]
-        offs = (jnp.arange(num, dtype=jnp.int32) * counters.shape[-1])[:, None, None]
-        vals = counters.reshape(-1).at[addr + offs].get(mode="clip")  # [N, dy, dx]
-        counts = (vals > threshold).sum(0, dtype=jnp.int32)  # [dy, dx]
+        counts = packed_counts(counters, region_bits, window, weights, threshold)  # [dy, dx]
     elif method == "gather":
         addr = window_addresses(region_bits, jnp.asarray(window.index), jnp.asarray(weights))  # [P, N]
         j = jnp.arange(num)

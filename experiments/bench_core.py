@@ -1,0 +1,81 @@
+"""Speed of the DRASiW core: the 441-position response map, forget + mental image, vmap over 32.
+
+Prints one JSON line. Compare across commits on the same machine; the numpy figure is a plain
+vectorised numpy implementation of the same response map, run in the same process.
+
+    python experiments/bench_core.py [--reps 200]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from _timing import median_ms
+from jwnn import mental, ram
+from jwnn.mapping import make_mapping, make_window
+
+RETINA, RADIUS = (70, 70), 10
+
+
+def numpy_response_map(M, region, index, weights):
+    """The same response map in plain vectorised numpy (fancy indexing), for the ratio."""
+    flat = np.append(region.reshape(-1), 0)
+    addr = (flat[index].astype(np.int64) * weights).sum(-1)  # [P, N]
+    vals = M[np.arange(M.shape[0])[None, :], addr]  # [P, N]
+    return (vals > 0).sum(-1)
+
+
+def setup(n, seed=0):
+    m = make_mapping(RETINA, n, seed)
+    win = make_window(m, RADIUS)
+    rng = np.random.default_rng(seed)
+    region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
+    M = rng.integers(0, 4, (m.num_rams, 2**n)).astype(np.int32)
+    return m, win, region, M
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--reps", type=int, default=200)
+    args = ap.parse_args()
+    out = {"device": jax.devices()[0].platform, "cpu_count": os.cpu_count(), "machine": platform.machine(),
+           "retina": list(RETINA), "radius": RADIUS, "positions": (2 * RADIUS + 1) ** 2}
+    for n in (4, 8, 12):
+        m, win, region, M = setup(n)
+        f = jax.jit(lambda M, b, win=win, w=m.weights: ram.response_map(M, b, win, w).counts)
+        Mj, bj = jnp.asarray(M), jnp.asarray(region)
+        key = "response_map_ms" if n == 8 else f"response_map_n{n}_ms"
+        out[key] = median_ms(f, Mj, bj, reps=args.reps)
+        ref = numpy_response_map(M, region, win.index, m.weights)
+        assert np.array_equal(np.asarray(f(Mj, bj)).reshape(-1), ref), "JAX and numpy response maps differ"
+        if n == 8:
+            out["numpy_response_map_ms"] = median_ms(numpy_response_map, M, region, win.index, m.weights,
+                                                     reps=max(10, args.reps // 10), warmup=1)
+            addr = ram.addresses(region[:70, :70], m)
+            fm = jax.jit(lambda M, a, m=m: mental.centre_of_mass(mental.mental_image(ram.forget(M, a, cap=8), m)))
+            out["forget_mental_ms"] = median_ms(fm, Mj, addr, reps=args.reps)
+            # 32 independent memories and regions at once
+            rng = np.random.default_rng(1)
+            Mb = jnp.asarray(rng.integers(0, 4, (32,) + M.shape).astype(np.int32))
+            bb = jnp.asarray(rng.integers(0, 2, (32,) + win.region_shape).astype(np.uint8))
+            fv = jax.jit(jax.vmap(lambda M, b, win=win, w=m.weights: ram.response_map(M, b, win, w).counts))
+            vms = median_ms(fv, Mb, bb, reps=max(20, args.reps // 4))
+            out["vmap32_ms"] = vms
+    out["speedup"] = out["numpy_response_map_ms"] / out["response_map_ms"]
+    out["single_fps"] = 1e3 / out["response_map_ms"]
+    out["vmap32_fps"] = 32 * 1e3 / out["vmap32_ms"]
+    out["vmap_ratio"] = out["vmap32_fps"] / out["single_fps"]
+    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}))
+
+
+if __name__ == "__main__":
+    main()
