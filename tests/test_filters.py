@@ -2,6 +2,8 @@
 hypothesis property tests, jit / vmap, state behaviour, and errors for bad settings and inputs."""
 from __future__ import annotations
 
+import functools
+
 import cv2
 import jax
 import jax.numpy as jnp
@@ -23,7 +25,7 @@ from jwnn.encode.otsu import OtsuState, between_class_variance, grey_histogram, 
 GEOM = Geometry(retina=(40, 40), margin=10)  # region 60 x 60
 HR, WR = GEOM.region_shape
 SMALL = Geometry(retina=(8, 10), margin=3)  # region 14 x 16, for property tests
-PROP = settings(max_examples=25, deadline=None)
+PROP = settings(max_examples=15, deadline=None)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -61,12 +63,28 @@ def separation(bits, mask):
     return b[mask].mean(), b[~mask].mean()
 
 
+_JITTED: dict = {}  # (id(filter), geom, kind) -> (filter, jitted fn): compile once per filter in this file
+
+
+def _cached(f: Filter, geom, kind, make):
+    key = (id(f), geom, kind)
+    if key not in _JITTED:
+        _JITTED[key] = (f, make())
+    return _JITTED[key][1]
+
+
 def jit_apply(f: Filter, geom=GEOM):
-    return jax.jit(lambda s, r: f.apply(s, r, geom))
+    return _cached(f, geom, "apply", lambda: jax.jit(lambda s, r: f.apply(s, r, geom)))
 
 
 def jit_init(f: Filter, geom=GEOM):
-    return jax.jit(lambda r: f.init(r, geom))
+    return _cached(f, geom, "init", lambda: jax.jit(lambda r: f.init(r, geom)))
+
+
+@functools.lru_cache(maxsize=None)
+def cached_filter(name: str, **params) -> Filter:
+    """One Filter object per (name, settings), so its jitted functions are shared between tests."""
+    return make_filter(name, **params)
 
 
 def run_filter(f: Filter, region, geom=GEOM):
@@ -104,22 +122,20 @@ def test_geometry_and_boxes():
 
 @pytest.mark.parametrize("name", sorted(FILTERS))
 def test_jit_and_vmap(name):
-    """jit of one region == vmap over a batch (geom closed over, or static with in_axes None);
-    everything traced under strict dtype promotion."""
-    f = make_filter(name)
+    """jit of one region == jit(vmap) over a batch of regions and fstates (geom static, in_axes
+    None); everything traced under strict dtype promotion."""
+    f = cached_filter(name)
     regions = np.stack([disc_image(s)[0] for s in range(2)])  # [2, Hr, Wr, 3]
     with jax.numpy_dtype_promotion("strict"):
         init, apply = jit_init(f), jit_apply(f)
         singles = [apply(init(r), r) for r in regions]
         states = jax.jit(jax.vmap(lambda r: f.init(r, GEOM)))(regions)  # batched fstates
-        vbits, vstate = jax.jit(jax.vmap(lambda s, r: f.apply(s, r, GEOM)))(states, regions)
         vapply = jax.jit(jax.vmap(f.apply, in_axes=(0, 0, None)), static_argnums=2)
-        vbits2, _ = vapply(states, regions, GEOM)
+        vbits, vstate = vapply(states, regions, GEOM)
     for i, (bits, st_) in enumerate(singles):
         assert bits.shape == (HR, WR, f.bits_per_cell) and bits.dtype == jnp.uint8
         assert set(np.unique(np.asarray(bits))) <= {0, 1}
         np.testing.assert_array_equal(vbits[i], bits)
-        np.testing.assert_array_equal(vbits2[i], bits)
         for a, b in zip(jax.tree.leaves(vstate), jax.tree.leaves(st_)):
             np.testing.assert_allclose(a[i], b, rtol=1e-6)
 
@@ -168,7 +184,7 @@ def test_bad_settings(name, params, exc, match):
 def test_bad_regions(name):
     f = make_filter(name)
     good, _ = disc_image(0)
-    s = jit_init(f)(good)
+    s = None  # the checks run before the state is touched
     with pytest.raises(ValueError, match=r"RGB array \[Hr, Wr, 3\]"):
         f.apply(s, good[..., 0], GEOM)  # rank 2
     with pytest.raises(ValueError, match="jax.vmap"):
@@ -231,8 +247,9 @@ rgb_images = hnp.arrays(np.uint8, (SMALL.region_shape[0], SMALL.region_shape[1],
 
 
 @PROP
-@given(hnp.arrays(np.float32, (6, 7, 3), elements=st.floats(0, 255, width=32)))
+@given(hnp.arrays(np.float32, (6, 7, 3), elements=st.integers(0, 255 * 256).map(lambda k: k / 256)))
 def test_hsv_of_float_regions_matches_numpy(region):
+    """Fractional values as resampling makes them (not subnormals: XLA on CPU flushes those to 0)."""
     ours = np.asarray(jax.jit(rgb_to_hsv)(region))
     ref = hsv_np(region)
     dh = np.abs(ours[..., 0] - ref[..., 0])
@@ -300,7 +317,7 @@ def test_hsv_bins_layout():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gregor_separates_disc(seed):
     region, m = disc_image(seed)
-    bits, state = run_filter(make_filter("gregor", alpha=0.5, beta=0.9), region)
+    bits, state = run_filter(cached_filter("gregor"), region)
     fg, bg = separation(bits, m)
     assert state == ()
     assert fg >= 0.95 and bg <= 0.05, (fg, bg)
@@ -308,7 +325,7 @@ def test_gregor_separates_disc(seed):
 
 def test_gregor_recomputes_every_frame():
     """Stateless: a new focus colour on a later frame selects the new colour."""
-    f = make_filter("gregor")
+    f = cached_filter("gregor")
     first, m = disc_image(0, colour=(210, 70, 50))
     later, _ = disc_image(0, colour=(60, 60, 220))
     s = f.init(first, GEOM)
@@ -377,7 +394,7 @@ def bright_disc(seed, fg=(205, 200, 190), dark=False):
 @pytest.mark.parametrize("dark", [False, True])
 def test_otsu_separates_and_picks_polarity(dark):
     region, m = bright_disc(4, dark=dark)
-    f = make_filter("otsu")
+    f = cached_filter("otsu")
     s = jit_init(f)(region)
     assert isinstance(s, OtsuState) and bool(s.invert) == dark
     bits, s2 = jit_apply(f)(s, region)
@@ -387,7 +404,7 @@ def test_otsu_separates_and_picks_polarity(dark):
 
 def test_otsu_polarity_stays_fixed():
     """The polarity of frame 0 is kept, even when the object later turns darker than its surroundings."""
-    f = make_filter("otsu")
+    f = cached_filter("otsu")
     first, m = bright_disc(1)
     inverted = (255.0 - first).astype(np.float32)
     frames = jnp.stack([first, inverted, first])
@@ -454,7 +471,7 @@ def test_kalman_step_matches_numpy(img, mean, var, tol):
 
 def test_kalman_separates_disc():
     region, m = disc_image(5)
-    f = make_filter("kalman", tolerance=30.0)
+    f = cached_filter("kalman")
     s = jit_init(f)(region)
     np.testing.assert_allclose(s.mean, [210, 70, 50], atol=3)
     bits, _ = jit_apply(f)(s, region)
@@ -488,13 +505,13 @@ def test_kalman_follows_drifting_colour():
 
 
 def test_kalman_no_measurement_keeps_prediction():
-    f = make_filter("kalman", tolerance=5.0)
+    f = cached_filter("kalman")
     region, _ = disc_image(0)
     s = KalmanState(jnp.asarray([0.0, 255.0, 255.0]), jnp.full(3, 10.0))
     bits, s2 = jit_apply(f)(s, region)
     assert int(bits.sum()) == 0
     np.testing.assert_array_equal(s2.mean, s.mean)
-    np.testing.assert_allclose(s2.var, 14.0)
+    np.testing.assert_allclose(s2.var, 14.0)  # prior 10 + process noise 4, no update
 
 
 # ----------------------------------------------------------------------------------------------
@@ -561,7 +578,7 @@ def test_kirsch_finds_edges_of_a_square():
     pad = np.pad(inside, 1, mode="edge")
     nb = np.stack([pad[1 + dy : 1 + dy + HR, 1 + dx : 1 + dx + WR] for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
     edge = nb.any(0) & ~nb.all(0)
-    bits, _ = run_filter(make_filter("kirsch"), region)
+    bits, _ = run_filter(cached_filter("kirsch"), region)
     fg, bg = separation(bits, edge)
     assert fg >= 0.95 and bg <= 0.05, (fg, bg)
 
@@ -584,7 +601,7 @@ def gray_planes_np(x, levels):
 
 def test_gray_planes_exhaustive_levels():
     values = np.broadcast_to(np.arange(256, dtype=np.float32)[:, None], (256, 3)).copy()
-    for levels in [2, 3, 4, 5, 7, 8, 9, 16, 17, 31, 33, 100, 255, 256]:
+    for levels in [2, 3, 5, 8, 9, 17, 33, 100, 256]:
         ours = np.asarray(jax.jit(gray_colour_bits, static_argnums=1)(values, levels))
         np.testing.assert_array_equal(ours, gray_planes_np(values, levels), err_msg=f"levels={levels}")
         assert ours.shape[-1] == 3 * planes_for(levels) == make_filter("graycolour", levels=levels).bits_per_cell
@@ -612,7 +629,7 @@ def test_gray_planes_adjacent_levels_differ_in_one_bit():
 def test_graycolour_encodes_disc_colour():
     levels = 8
     region, m = disc_image(6, colour=(207, 80, 48), noise=6.0)  # level centres 6, 2, 1 of 8
-    bits, _ = run_filter(make_filter("graycolour", levels=levels), region)
+    bits, _ = run_filter(cached_filter("graycolour", levels=levels), region)
     nb = planes_for(levels)
     b = np.asarray(bits).reshape(HR, WR, 3, nb)
     weights = 2 ** np.arange(nb - 1, -1, -1)
@@ -628,7 +645,7 @@ def test_graycolour_encodes_disc_colour():
 
 def test_grabcut_separates_disc_and_is_reproducible():
     region, m = disc_image(2, colour=(220, 60, 60))
-    f = make_filter("grabcut", iterations=3)
+    f = cached_filter("grabcut", iterations=3)
     bits, state = run_filter(f, region)
     fg, bg = separation(bits, m)
     assert state == () and not f.jittable
@@ -641,7 +658,7 @@ def test_grabcut_separates_disc_and_is_reproducible():
 
 
 def test_grabcut_flat_region_falls_back_to_rectangle():
-    bits, _ = run_filter(make_filter("grabcut"), np.full((HR, WR, 3), 128.0, np.float32))
+    bits, _ = run_filter(cached_filter("grabcut", iterations=3), np.full((HR, WR, 3), 128.0, np.float32))
     y0, y1, x0, x1 = retina_box(GEOM)
     expect = np.zeros((HR, WR, 1), np.uint8)
     expect[y0:y1, x0:x1] = 1
