@@ -80,7 +80,7 @@ class HiobConfig:
 
 # A reduced configuration for tests and demos: small SROI and a random narrow VGG (vgg="tiny").
 TINY: dict[str, Any] = dict(s=64, n_features=12, hidden=8, sel_steps=10, lr=3e-3, init_steps=30,
-                            n_candidates=300, jitter=4.0, vgg="tiny")
+                            n_candidates=300, jitter=4.0, feature_scale=0.01, vgg="tiny")
 TINY_WIDTHS = (8, 16, 16, 16, 16)
 
 
