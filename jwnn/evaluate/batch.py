@@ -137,7 +137,21 @@ def _mesh(devices) -> Mesh:
     return Mesh(np.array(list(devices)), (AXIS,))
 
 
+_COMPILED: dict = {}
+
+
 def _compiled(group: Group, mesh: Mesh):
+    """``(tracker, vinit, vstep, sharding)`` for a group's config and grid on ``mesh`` (cached, so a
+    second run with the same settings reuses the compilation)."""
+    key = (group.config, tuple(group.retina), tuple(mesh.devices.flat))
+    if key not in _COMPILED:
+        if len(_COMPILED) >= 32:
+            _COMPILED.pop(next(iter(_COMPILED)))
+        _COMPILED[key] = _make_compiled(group, mesh)
+    return _COMPILED[key]
+
+
+def _make_compiled(group: Group, mesh: Mesh):
     trk = build(group.config, group.retina)
     sh = NamedSharding(mesh, PartitionSpec(AXIS))
 

@@ -56,12 +56,13 @@ def _finite(x):
 
 def clip_metrics(boxes, clip: Clip, mi_centres=None) -> dict:
     """The harness metrics of ``boxes [T, 4]`` on ``clip``: sr, precision20, auc, te (MI centre when
-    given, else CE), te_until_failure, ce, frames (valid), and per-frame ``ce`` / ``iou`` / ``te``."""
+    given, else CE), te_until_failure, ce, frames (valid), sr_threshold (k), and per-frame ``ce`` / ``iou`` / ``te``."""
     boxes = np.asarray(boxes, dtype=np.float64)
     if boxes.shape != (len(clip), 4):
         raise ValueError(f"{clip.name}: {boxes.shape} boxes for {len(clip)} frames (expected [T, 4])")
     m = metrics.summarize(boxes, clip.boxes, clip.valid, radius=SR_RADIUS, mi_centres=mi_centres,
                           first_box=clip.first_box)
+    m["sr_threshold"] = metrics.sr_threshold(clip.first_box, SR_RADIUS)
     ce = metrics.centre_error(boxes, clip.boxes)
     te = ce if mi_centres is None else metrics.point_error(mi_centres, clip.boxes)
     per_frame = {"ce": ce, "iou": metrics.iou(boxes, clip.boxes), "te": te}

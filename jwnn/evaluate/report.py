@@ -1,0 +1,208 @@
+"""Reports over a results folder: report.json, report.md, OTB-style plots, error-over-time plots.
+
+``report.json``: ``{tracker: {clip: {sr, precision20, auc, te, fps, ce, frames}, ...,
+"_overall": {the same keys: means over the tracker's completed clips, clips, failed}}}``; a failed
+clip is ``{"error": "..."}``. NaN is written as null.
+
+Plots (matplotlib, Agg): ``plots/precision.png`` (share of frames with CE <= threshold, 0..50 px,
+mean over clips; precision@20 in the legend), ``plots/success.png`` (share of frames with IoU >
+threshold, mean over clips; AUC in the legend) and ``plots/error_<clip>.png`` (CE per frame for every
+tracker, the SR threshold as a dashed line).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jwnn import metrics
+from jwnn.evaluate.runner import RESULTS, _atomic_write, _clean
+
+KEYS = ("sr", "precision20", "auc", "te", "fps")
+EXTRA = ("ce", "te_until_failure", "frames")
+LABELS = {"sr": "SR", "precision20": "precision@20", "auc": "AUC", "te": "TE (px)", "fps": "fps",
+          "ce": "CE (px)"}
+
+
+def collect(out) -> dict[str, dict[str, dict]]:
+    """Every record under ``out/results``: ``{tracker: {clip: record}}`` (sorted)."""
+    root = Path(out) / RESULTS
+    table: dict[str, dict[str, dict]] = {}
+    if not root.is_dir():
+        return table
+    for d in sorted(p for p in root.iterdir() if p.is_dir()):
+        for js in sorted(d.glob("*.json")):
+            try:
+                rec = json.loads(js.read_text())
+            except (OSError, json.JSONDecodeError):
+                continue
+            table.setdefault(d.name, {})[js.stem] = rec
+    return table
+
+
+def _nanmean(values):
+    v = np.array([np.nan if x is None else x for x in values], dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def summary(records: dict[str, dict[str, dict]]) -> dict:
+    """The report.json structure from ``{tracker: {clip: record}}``."""
+    out: dict[str, dict] = {}
+    for trk, clips in records.items():
+        rows: dict[str, dict] = {}
+        ok = []
+        for clip, rec in sorted(clips.items()):
+            if rec is None or rec.get("status") != "ok":
+                rows[clip] = {"error": (rec or {}).get("error", "no record")}
+                continue
+            m = rec["metrics"]
+            rows[clip] = {k: m.get(k) for k in KEYS + EXTRA}
+            ok.append(rows[clip])
+        overall = {k: _nanmean([r[k] for r in ok]) for k in KEYS + EXTRA if k != "frames"}
+        overall.update(clips=len(ok), failed=len(rows) - len(ok), frames=int(sum(r["frames"] or 0 for r in ok)))
+        rows["_overall"] = overall
+        out[trk] = rows
+    return out
+
+
+def _fmt(v, key):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if key == "fps":
+        return f"{v:.1f}"
+    if key in ("te", "ce"):
+        return f"{v:.1f}"
+    return f"{v:.3f}"
+
+
+def markdown(rep: dict, title: str = "Evaluation") -> str:
+    """report.md: overall table, one table per metric (clips x trackers), failures."""
+    trackers = list(rep)
+    clips = sorted({c for t in rep.values() for c in t if c != "_overall"})
+    lines = [f"# {title}", "", "## Overall (mean over completed clips)", "",
+             "| tracker | " + " | ".join(LABELS[k] for k in KEYS) + " | clips | failed |",
+             "|---|" + "---|" * (len(KEYS) + 2)]
+    for t in trackers:
+        o = rep[t]["_overall"]
+        lines.append(f"| {t} | " + " | ".join(_fmt(o[k], k) for k in KEYS) + f" | {o['clips']} | {o['failed']} |")
+    for k in KEYS:
+        lines += ["", f"## {LABELS[k]}", "", "| clip | " + " | ".join(trackers) + " |",
+                  "|---|" + "---|" * len(trackers)]
+        for c in clips:
+            cells = []
+            for t in trackers:
+                r = rep[t].get(c)
+                cells.append("n/a" if r is None else ("failed" if "error" in r else _fmt(r[k], k)))
+            lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append("| **mean** | " + " | ".join(_fmt(rep[t]["_overall"][k], k) for t in trackers) + " |")
+    fails = [(t, c, r["error"]) for t in trackers for c, r in rep[t].items() if c != "_overall" and "error" in r]
+    if fails:
+        lines += ["", "## Failures", ""] + [f"- {t} / {c}: {e}" for t, c, e in fails]
+    return "\n".join(lines) + "\n"
+
+
+def _per_frame(rec, key):
+    v = rec.get("per_frame", {}).get(key)
+    if v is None:
+        return None
+    return np.array([np.nan if x is None else x for x in v], dtype=np.float64)
+
+
+def curves(records: dict[str, dict[str, dict]]) -> dict[str, dict]:
+    """Per tracker: mean precision curve (CE 0..50 px) and success curve (IoU 0..1) over its clips."""
+    out = {}
+    for trk, clips in records.items():
+        pcs, scs = [], []
+        for rec in clips.values():
+            if rec is None or rec.get("status") != "ok":
+                continue
+            ce, ov = _per_frame(rec, "ce"), _per_frame(rec, "iou")
+            if ce is None or ov is None:
+                continue
+            valid = np.isfinite(ce) & np.isfinite(ov)
+            if not valid.any():
+                continue
+            pcs.append(metrics.precision_curve(ce, valid)[1])
+            scs.append(metrics.success_curve(ov, valid)[1])
+        if pcs:
+            out[trk] = {"precision": np.mean(pcs, axis=0), "success": np.mean(scs, axis=0), "clips": len(pcs)}
+    return out
+
+
+def plot(records: dict[str, dict[str, dict]], folder, per_clip: bool = True) -> list[Path]:
+    """Write the precision, success and per-clip error plots into ``folder``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    cv = curves(records)
+    order = sorted(cv, key=lambda t: -float(np.mean(cv[t]["success"])))
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for t in sorted(cv, key=lambda t: -float(cv[t]["precision"][20])):
+        ax.plot(metrics.PRECISION_THRESHOLDS, cv[t]["precision"], label=f"{t} [{cv[t]['precision'][20]:.3f}]")
+    ax.set(xlabel="location error threshold (px)", ylabel="precision", title="Precision plot", ylim=(0, 1))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(folder / "precision.png", dpi=110)
+    plt.close(fig)
+    written.append(folder / "precision.png")
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for t in order:
+        ax.plot(metrics.AUC_THRESHOLDS, cv[t]["success"], label=f"{t} [{float(np.mean(cv[t]['success'])):.3f}]")
+    ax.set(xlabel="overlap threshold (IoU)", ylabel="success rate", title="Success plot (AUC)", ylim=(0, 1))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(folder / "success.png", dpi=110)
+    plt.close(fig)
+    written.append(folder / "success.png")
+    if per_clip:
+        clips = sorted({c for t in records.values() for c in t})
+        for c in clips:
+            fig, ax = plt.subplots(figsize=(6.5, 3.2))
+            k = None
+            for t, recs in records.items():
+                rec = recs.get(c)
+                if rec is None or rec.get("status") != "ok":
+                    continue
+                ce = _per_frame(rec, "ce")
+                if ce is not None:
+                    ax.plot(np.arange(len(ce)), ce, label=t, lw=1)
+                k = rec.get("metrics", {}).get("sr_threshold", k)
+            if k is not None:
+                ax.axhline(k, ls="--", c="grey", lw=0.8, label="SR threshold")
+            ax.set(xlabel="frame", ylabel="centre error (px)", title=c)
+            ax.grid(alpha=0.3)
+            if ax.lines:
+                ax.legend(fontsize=7)
+            fig.tight_layout()
+            p = folder / f"error_{c}.png"
+            fig.savefig(p, dpi=90)
+            plt.close(fig)
+            written.append(p)
+    return written
+
+
+def write_report(out, *, plots: bool = True, per_clip_plots: bool = True, title: str = "Evaluation",
+                 trackers=None) -> dict:
+    """Gather ``out/results`` into ``out/report.json``, ``out/report.md`` and ``out/plots/``.
+
+    ``trackers``: only these result folders (default all). Returns the report.json dict.
+    """
+    records = collect(out)
+    if trackers is not None:
+        records = {t: records[t] for t in trackers if t in records}
+    rep = summary(records)
+    _atomic_write(Path(out) / "report.json", json.dumps(_clean(rep), indent=1))
+    _atomic_write(Path(out) / "report.md", markdown(rep, title))
+    if plots and records:
+        plot(records, Path(out) / "plots", per_clip=per_clip_plots)
+    return rep

@@ -1,0 +1,151 @@
+"""Parameter sweeps: a grid over TrackerConfig fields, every setting evaluated in one batched run.
+
+A grid is ``{field: [values]}`` (from ``["n=6,8", "radius=8,10", "filter=gregor,otsu"]`` on the
+command line; ``filter_params.<name>=v1,v2`` sweeps a filter setting). Every setting is a group of
+:mod:`jwnn.evaluate.batch` named ``drasiw@<field>=<value>,...``; all groups run in lockstep over time,
+so each frame of each clip is decoded once for the whole sweep. The best setting per clip and
+overall (highest mean over clips) is chosen by one criterion (default AUC) and written to
+``sweep.json`` / ``sweep.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from jwnn.evaluate import batch, runner
+from jwnn.track import TrackerConfig
+
+CRITERIA = ("auc", "precision20", "sr")
+
+
+def _value(field: str, text: str, base: TrackerConfig):
+    if field.startswith("filter_params."):
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            return text
+    default = getattr(base, field)
+    if isinstance(default, bool):
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{field} takes true/false; got {text!r}")
+        return text.lower() in ("true", "1")
+    if isinstance(default, int):
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"{field} takes integers; got {text!r}") from None
+    if isinstance(default, float):
+        return float(text)
+    return text
+
+
+def parse_grid(specs, base: TrackerConfig | None = None) -> dict[str, list]:
+    """``["n=6,8", "radius=8,10"]`` (or a dict of lists) -> ``{"n": [6, 8], "radius": [8, 10]}``."""
+    base = base or TrackerConfig()
+    known = {f.name for f in dataclasses.fields(TrackerConfig)}
+    if isinstance(specs, dict):
+        items = [(k, list(v) if isinstance(v, (list, tuple)) else [v]) for k, v in specs.items()]
+        items = [(k, [_value(k, str(x), base) if isinstance(x, str) else x for x in v]) for k, v in items]
+    else:
+        items = []
+        for s in specs:
+            if "=" not in s:
+                raise ValueError(f"a sweep entry is field=v1,v2,...; got {s!r}")
+            k, vals = s.split("=", 1)
+            k = k.strip()
+            items.append((k, [_value(k, v.strip(), base) for v in vals.split(",") if v.strip()]))
+    grid = {}
+    for k, v in items:
+        if k not in known and not k.startswith("filter_params."):
+            raise ValueError(f"unknown tracker setting {k!r} in the sweep; known: {sorted(known)}")
+        if not v:
+            raise ValueError(f"sweep field {k!r} has no values")
+        grid[k] = v
+    return grid
+
+
+def _apply(base: TrackerConfig, setting: dict) -> TrackerConfig:
+    plain = {k: v for k, v in setting.items() if not k.startswith("filter_params.")}
+    fp = dict(base.filter_params)
+    fp.update({k.split(".", 1)[1]: v for k, v in setting.items() if k.startswith("filter_params.")})
+    if "filter" in plain and plain["filter"] != base.filter and not any(
+            k.startswith("filter_params.") for k in setting):
+        fp = {}  # another filter does not take this one's settings
+    return base.replace(**plain, filter_params=tuple(sorted(fp.items())))
+
+
+def tag(setting: dict, prefix: str = "drasiw") -> str:
+    """The results name of a setting, e.g. ``drasiw@n=6,radius=8``."""
+    return prefix + "@" + ",".join(f"{k}={v}" for k, v in setting.items())
+
+
+def settings(base: TrackerConfig, grid: dict[str, list], prefix: str = "drasiw") -> list[tuple[str, TrackerConfig]]:
+    """Every ``(name, config)`` of the grid's product (invalid combinations raise ValueError)."""
+    keys = list(grid)
+    out = []
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        s = dict(zip(keys, combo))
+        out.append((tag(s, prefix), _apply(base, s)))
+    return out
+
+
+def best(records: dict[str, dict[str, dict]], criterion: str = "auc") -> dict:
+    """Best setting per clip and overall (highest mean ``criterion`` over the clips every setting
+    completed). ``records``: ``{name: {clip: record}}``."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}; got {criterion!r}")
+    val = {n: {c: r["metrics"][criterion] for c, r in recs.items()
+               if r and r.get("status") == "ok" and r["metrics"].get(criterion) is not None}
+           for n, recs in records.items()}
+    clips = sorted({c for v in val.values() for c in v})
+    per_clip = {}
+    for c in clips:
+        cand = [(v[c], n) for n, v in val.items() if c in v]
+        score, name = max(cand, key=lambda x: x[0])
+        per_clip[c] = {"setting": name, criterion: score}
+    common = [c for c in clips if all(c in v for v in val.values())]
+    means = {n: float(np.mean([v[c] for c in common])) if common else float("nan") for n, v in val.items()}
+    overall = max(means, key=lambda n: (np.nan_to_num(means[n], nan=-1.0))) if means else None
+    return {"criterion": criterion, "per_clip": per_clip, "means": means, "overall": overall,
+            "clips_compared": common}
+
+
+def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, list], *,
+              grid_mode="exact", criterion: str = "auc", resume: bool = True, devices=None,
+              progress: bool = True, distributed: bool = False, prefix: str = "drasiw") -> dict:
+    """Evaluate every setting of ``grid`` over ``clips`` in one lockstep batched run; write
+    ``sweep.json`` / ``sweep.md`` into ``out`` and return the :func:`best` summary (plus settings)."""
+    base = base or TrackerConfig()
+    named = settings(base, grid, prefix)
+    if distributed:
+        clips = batch.process_share(clips)
+    failures: dict[str, dict] = {}
+    loaded = runner.load_clips(clips, lambda cn, e: failures.__setitem__(cn, e))
+    for cn, e in failures.items():
+        for n, _ in named:
+            runner.write_failure(out, n, cn, e)
+    groups = [g for n, cfg in named for g in batch.plan_groups(loaded, cfg, name=n, grid=grid_mode)]
+    records = batch.evaluate_groups(out, loaded, groups, resume=resume, devices=devices, progress=progress)
+    res = best(records, criterion)
+    res["settings"] = {n: cfg.to_dict() for n, cfg in named}
+    res["grid"] = grid
+    runner._atomic_write(Path(out) / "sweep.json", json.dumps(runner._clean(res), indent=1))
+    runner._atomic_write(Path(out) / "sweep.md", sweep_markdown(res))
+    return res
+
+
+def sweep_markdown(res: dict) -> str:
+    c = res["criterion"]
+    lines = [f"# Sweep ({c})", "", f"Best overall: **{res['overall']}** (mean {c} over "
+             f"{len(res['clips_compared'])} clips)", "", f"| setting | mean {c} |", "|---|---|"]
+    for n, m in sorted(res["means"].items(), key=lambda x: -np.nan_to_num(x[1], nan=-1)):
+        lines.append(f"| {n} | {m:.3f} |")
+    lines += ["", "| clip | best setting | " + c + " |", "|---|---|---|"]
+    for clip, b in res["per_clip"].items():
+        lines.append(f"| {clip} | {b['setting']} | {b[c]:.3f} |")
+    return "\n".join(lines) + "\n"
