@@ -29,6 +29,9 @@ def _value(field: str, text: str, base: TrackerConfig):
             return json.loads(text)
         except json.JSONDecodeError:
             return text
+    if not hasattr(base, field):
+        known = sorted(f.name for f in dataclasses.fields(TrackerConfig))
+        raise ValueError(f"unknown tracker setting {field!r} in the sweep; known: {known}")
     default = getattr(base, field)
     if isinstance(default, bool):
         if text.lower() not in ("true", "false", "1", "0"):
