@@ -22,7 +22,8 @@ _g_ref = jax.jit(jax.grad(lambda x, w, t: _loss(_lax_conv, x, w, t), argnums=(0,
 
 @settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
-def test_conv_same_gradient_matches_autodiff(seed, k=3):
+def test_conv_same_gradient_matches_autodiff(seed):
+    k = 3
     rng = np.random.default_rng(seed)
     x = jnp.asarray(rng.standard_normal((2, 7, 7, 3)), jnp.float32)
     w = jnp.asarray(rng.standard_normal((k, k, 3, 4)), jnp.float32)
