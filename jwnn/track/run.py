@@ -42,6 +42,11 @@ def _to_numpy(tree):
     return jax.tree_util.tree_map(np.asarray, tree)
 
 
+def _slim(out: StepOutput) -> StepOutput:
+    """Drop the per-frame images (mental image, retina, response map) to save memory."""
+    return out._replace(mental=out.mental[:0], retina=out.retina[:0], response_map=out.response_map[:0])
+
+
 def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:
     """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
 
@@ -57,7 +62,8 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     first = trk.output(state)
     jax.block_until_ready(first)
     compile_s = time.perf_counter() - tc
-    outs = [_to_numpy(first)]
+    keep = (lambda o: o) if keep_images else _slim
+    outs = [keep(_to_numpy(first))]
     steps = [0.0]
     bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
     for i in bar:
@@ -74,9 +80,7 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
             jax.block_until_ready(trk.step(state, frame))
             dt = time.perf_counter() - t0
         steps.append(dt)
-        if not keep_images:
-            out = out._replace(mental=out.mental[:0], retina=out.retina[:0], response_map=out.response_map[:0])
-        outs.append(out)
+        outs.append(keep(out))
     steps[0] = steps[1] if n > 1 else 0.0  # init costs about one step
     stacked = StepOutput(*[np.stack(f) for f in zip(*outs)])
     return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina)
