@@ -1,0 +1,134 @@
+"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone; 4 fake devices vs 1.
+
+    python experiments/bench_batch.py [--clips ../shared/clips] [--n-clips 16] [--frames 40]
+
+The clips (the first ``--frames`` frames of ``--n-clips`` clips of ``--clips``, cycled when there are
+fewer; the generated dough clip when the folder is absent) are decoded into memory first, so only
+tracking is timed. All runs use the default TrackerConfig and one common retina grid (the median of
+the clips' own grids), so they share one compiled step:
+
+- alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
+- batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
+- devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
+  on 4 devices and on 1 and compares every box and MI centre.
+
+Prints one JSON line. The CPU may be shared with other work: the figures are indicative.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def load(clips_dir: Path, n_clips: int, frames: int):
+    from jwnn.clips import Clip, list_clips, load_clip, make_dough_clip
+
+    if clips_dir.is_dir():
+        paths = list_clips(clips_dir)
+        base = [load_clip(p) for p in paths]
+    else:
+        base = [make_dough_clip(seed=s, n_frames=max(frames, 40), size=(320, 240), dough_size=50) for s in range(4)]
+    out = []
+    for k in range(n_clips):
+        c = base[k % len(base)]
+        T = min(frames, len(c))
+        arr = np.stack([c.frame(i) for i in range(T)])
+        out.append(Clip(f"{c.name}#{k}", arr, c.boxes[:T], c.valid[:T]))
+    return out
+
+
+def alone_fps(clips, config, grid, repeats=1):
+    import jax
+
+    from jwnn.track import build
+
+    trk = build(config, grid)
+    frames = seconds = 0
+    for c in clips:
+        s = trk.init(c.frame(0), c.first_box)
+        jax.block_until_ready(trk.step(s, c.frame(1)))  # compiled once
+        t0 = time.perf_counter()
+        for i in range(1, len(c)):
+            s, o = trk.step(s, c.frame(i))
+            np.asarray(o.box)  # the host needs each box, as in the harness
+        seconds += time.perf_counter() - t0
+        frames += len(c) - 1
+    return frames / seconds
+
+
+def batch_run(clips, config, grid, devices=None):
+    from jwnn.evaluate import batch
+
+    groups = batch.plan_groups(clips, config, grid=grid)
+    res = batch.run_groups(clips, groups, devices=devices, progress=False)
+    g = groups[0]
+    return res, g.frames / g.step_seconds, g
+
+
+def devices_check(args) -> dict:
+    """Run in a subprocess with 4 fake CPU devices: 4 devices vs 1, identical?"""
+    import jax
+
+    config, clips, grid = setup(args)
+    four, fps4, g4 = batch_run(clips, config, grid)
+    one, fps1, _ = batch_run(clips, config, grid, devices=jax.devices()[:1])
+    diff = max(float(np.nanmax(np.abs(four[k].boxes - one[k].boxes))) for k in four)
+    diff_mi = max(float(np.nanmax(np.abs(four[k].mi_centres - one[k].mi_centres))) for k in four)
+    return {"devices": jax.device_count(), "identical": diff == 0.0 and diff_mi == 0.0,
+            "max_box_diff": diff, "max_mi_diff": diff_mi, "fps_4dev": fps4, "fps_1dev_in_4dev_process": fps1}
+
+
+def setup(args):
+    from jwnn.evaluate import batch
+    from jwnn.track import TrackerConfig
+
+    config = TrackerConfig()
+    clips = load(Path(args.clips), args.n_clips, args.frames)
+    grid = batch.common_retina(config, clips, "median")
+    return config, clips, grid
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--clips", default=str(REPO.parent / "shared" / "clips"))
+    ap.add_argument("--n-clips", type=int, default=16)
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
+    ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.devices_check:
+        print("RESULT" + json.dumps(devices_check(args)))
+        return
+    import jax
+
+    config, clips, grid = setup(args)
+    fps_alone = alone_fps(clips[: args.alone_clips], config, grid)
+    _, fps_batch, g = batch_run(clips, config, grid)
+    env = {k: v for k, v in os.environ.items()}
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    p = subprocess.run([sys.executable, __file__, "--devices-check", "--clips", args.clips, "--n-clips",
+                        str(args.n_clips), "--frames", str(args.frames)], env=env, capture_output=True, text=True)
+    dev = json.loads(p.stdout.split("RESULT", 1)[1]) if "RESULT" in p.stdout else {"error": p.stderr[-2000:]}
+    print(json.dumps({
+        "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+        "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
+        "devices": jax.device_count(), "fps_one_clip_alone": round(fps_alone, 1),
+        "fps_batch_total": round(fps_batch, 1), "ratio": round(fps_batch / fps_alone, 3),
+        "batch_compile_seconds": round(g.compile_seconds, 1), "four_devices": dev,
+        "cpu_count": os.cpu_count(),
+    }))
+
+
+if __name__ == "__main__":
+    main()
