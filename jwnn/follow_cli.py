@@ -1,0 +1,120 @@
+"""``jwnn follow CLIP``: the simulated follower (:func:`jwnn.track.follow.follow`) from the command line.
+
+Writes ``metrics.json`` (the follower's and the tracker's metrics, the settings), ``camera.txt`` and
+``boxes.txt`` (per-frame camera window and tracker box in frame pixels), ``pointing_error.png``
+(pointing error and true target offset over time) and prints a short table. ``CLIP`` is a clip
+folder or video (as ``jwnn track``) or ``default`` for the built-in dough clip.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+FOLLOW_KEYS = ("frames", "pointing_error", "pointing_error_max", "target_offset", "failures", "frames_out",
+               "window_exits", "quality", "fps")
+TRACK_KEYS = ("sr", "te", "te_until_failure", "ce", "precision20")
+
+
+def _load(args):
+    from jwnn.clips import load_clip, make_dough_clip
+    from jwnn.clips.clip import ClipError
+
+    if args.clip == "default":
+        clip = make_dough_clip(seed=args.seed)
+        if args.box is not None:
+            raise SystemExit("jwnn follow: --box is not used with the built-in clip (it has exact boxes)")
+        return clip
+    try:
+        return load_clip(args.clip, box=args.box)
+    except (ClipError, FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"jwnn follow: {e}") from None
+
+
+def _camera(text):
+    import argparse
+
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--camera is a fraction (e.g. 0.6) or W,H pixels; got {text!r}") from None
+    if len(vals) == 1:
+        return vals[0]
+    if len(vals) == 2:
+        return tuple(vals)
+    raise argparse.ArgumentTypeError(f"--camera is a fraction (e.g. 0.6) or W,H pixels; got {text!r}")
+
+
+def write_follow_outputs(clip, result, out: Path) -> dict:
+    """Metrics JSON, per-frame camera/boxes and the pointing-error plot of a follower run."""
+    from jwnn import viz
+
+    out.mkdir(parents=True, exist_ok=True)
+    np.savetxt(out / "camera.txt", result.camera, fmt="%.0f", delimiter=",")
+    np.savetxt(out / "boxes.txt", result.boxes, fmt="%.2f", delimiter=",")
+    report = {"clip": clip.name, "frames": len(clip), "eps": result.eps, "camera": list(result.camera_size),
+              "config": result.config.to_dict(), "metrics": result.metrics}
+    (out / "metrics.json").write_text(json.dumps(report, indent=2, default=float))
+    series = {"pointing error (prediction window)": result.pointing_error}
+    if np.any(np.isfinite(result.target_offset)):
+        series["target offset (truth)"] = result.target_offset
+    plot = viz.plot_errors(out / "pointing_error.png", series, clip.phases,
+                           title=f"follower on {clip.name} (eps {result.eps:g}, camera "
+                                 f"{result.camera_size[0]}x{result.camera_size[1]})",
+                           ylabel="distance from the camera centre (px)")
+    return {"metrics": out / "metrics.json", "plot": plot, "camera": out / "camera.txt", "boxes": out / "boxes.txt"}
+
+
+def format_follow(result) -> str:
+    """The short stdout table: follower metrics, then the tracker's in frame coordinates."""
+    from jwnn.cli import format_table
+
+    m = result.metrics
+    lines = [format_table({"follower": m}, FOLLOW_KEYS)]
+    if "tracking" in m:
+        lines.append(format_table({"tracker": m["tracking"]}, TRACK_KEYS))
+    return "\n".join(lines)
+
+
+def cmd_follow(args) -> int:
+    from jwnn.cli import make_config
+    from jwnn.track.follow import follow
+
+    clip = _load(args)
+    config = make_config(args)
+    try:
+        result = follow(clip, config, camera=args.camera, eps=args.eps, progress=not args.quiet)
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"jwnn follow: {e}") from None
+    out = Path(args.out) if args.out else Path("runs") / f"follow_{clip.name}"
+    paths = write_follow_outputs(clip, result, out)
+    print(f"followed {clip.name}: {len(clip)} frames, camera {result.camera_size[0]}x{result.camera_size[1]} px, "
+          f"eps {result.eps:g}, filter {config.filter}, policy {config.policy}")
+    print(format_follow(result))
+    for name, path in paths.items():
+        print(f"  {name:8s} {path}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Add ``follow`` to the ``jwnn`` command line (called by :func:`jwnn.cli.build_parser`)."""
+    from jwnn.cli import parse_box
+    from jwnn.track.follow import DEFAULT_CAMERA, DEFAULT_EPS
+
+    p = subparsers.add_parser("follow", help="simulate the WiSARD follower: a camera window moved by the servo law")
+    p.add_argument("clip", help="clip folder or video file, or 'default' for the built-in dough clip")
+    p.add_argument("--box", type=parse_box, help="first box x,y,w,h (needed without ground truth)")
+    p.add_argument("--out", help="output folder (default runs/follow_<clip>)")
+    p.add_argument("--eps", type=float, default=DEFAULT_EPS, help=f"servo gain (default {DEFAULT_EPS}; 0 = fixed camera)")
+    p.add_argument("--camera", type=_camera, default=DEFAULT_CAMERA,
+                   help=f"camera window: fraction of each frame side (default {DEFAULT_CAMERA}) or W,H pixels")
+    p.add_argument("--seed", type=int, default=0, help="seed of the built-in clip (CLIP = default)")
+    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
+    p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_follow)
+
+
+__all__ = ["add_parser", "cmd_follow", "write_follow_outputs", "format_follow"]
