@@ -94,7 +94,7 @@ def weighted_median(values, weights, bins: int = 512):
     return (k.astype(jnp.float32) + 0.5) * top / bins
 
 
-def robust_centre(mi, c: float = 3.0, iterations: int = 6) -> jax.Array:
+def robust_centre(mi, c: float = 3.0, iterations: int = 4) -> jax.Array:
     """Tukey biweight M-estimate of the MI centre ``(cy, cx)``, by iteratively reweighted means.
 
     Starts at the coordinate-wise weighted median (robust to half the mass being elsewhere); at each

@@ -30,7 +30,10 @@ class TrackerConfig:
     policy: ``forget`` (DRASiW +1 / -1), ``reset`` (clear and retrain on the best window),
         ``accumulate`` (+1 only, capped), ``frozen`` (train on the first frame only).
     centre: ``plain`` centre of mass of the MI or ``robust`` (Tukey biweight) for the MI centre.
-    samples: sub-samples per cell side when resampling the frame to cells.
+    samples: sub-samples per cell side when resampling the frame to cells (1: the pixel at the
+        cell centre, exact for boxes of at most ``max_cells`` pixels; 2 or more average
+        ``samples x samples`` pixels per cell against aliasing in large boxes, at a cost).
+    counter_dtype: ``uint8`` (default; the cap must be <= 255), ``uint16`` or ``int32``.
     seed: seed of the n-tuple mapping.
     """
 
@@ -45,10 +48,10 @@ class TrackerConfig:
     filter_params: tuple = ()
     policy: str = "forget"
     centre: str = "plain"
-    samples: int = 2
+    samples: int = 1
     seed: int = 0
     completion: str = "wrap"
-    counter_dtype: str = "int32"
+    counter_dtype: str = "uint8"
 
     def __post_init__(self):
         check_tuple_size(self.n)
@@ -67,6 +70,11 @@ class TrackerConfig:
             raise ValueError(f"centre must be one of {CENTRES}; got {self.centre!r}")
         if self.completion not in COMPLETIONS:
             raise ValueError(f"completion must be one of {COMPLETIONS}; got {self.completion!r}")
+        if self.counter_dtype not in ("uint8", "uint16", "int32"):
+            raise ValueError(f"counter_dtype must be uint8, uint16 or int32; got {self.counter_dtype!r}")
+        limit = {"uint8": 255, "uint16": 65535, "int32": 2**31 - 1}[self.counter_dtype]
+        if self.cap > limit:
+            raise ValueError(f"cap {self.cap} does not fit counter_dtype {self.counter_dtype} (max {limit})")
         if isinstance(self.filter_params, dict):
             object.__setattr__(self, "filter_params", tuple(sorted(self.filter_params.items())))
         make_filter(self.filter, **dict(self.filter_params))  # validates name and parameters
