@@ -37,8 +37,9 @@ def conv_same(x, w):
 
     Same values as ``lax.conv_general_dilated``; its gradient is written out because XLA:CPU
     computes the kernel gradient of a large convolution with a slow generic loop (17 s per step
-    for the 9x9x768x32 layer at 46x46): here it is one GEMM per kernel tap, and the input gradient
-    is a forward convolution with the flipped kernel.
+    for the 9x9x768x32 layer at 46x46): here both gradients are forward convolutions (the fast
+    path), the kernel gradient with channels and batch swapped, the input gradient with the
+    flipped kernel.
     """
     return _lax_conv(x, w)
 
@@ -52,18 +53,14 @@ def _conv_bwd(res, g):
     kh, kw, cin, cout = w.shape
     if kh % 2 == 0 or kw % 2 == 0:
         raise ValueError(f"conv_same needs odd kernel sides; got {kh}x{kw}")
-    b, hh, ww, _ = x.shape
     dx = _lax_conv(g, jnp.flip(w, (0, 1)).transpose(0, 1, 3, 2))  # [B, H, W, Cin]
     xp = jnp.pad(x, ((0, 0), (kh // 2, kh // 2), (kw // 2, kw // 2), (0, 0)))
-    g2 = g.reshape(-1, cout)  # [B*H*W, Cout]
-
-    def tap(d):
-        i, j = d // kw, d % kw
-        patch = jax.lax.dynamic_slice(xp, (0, i, j, 0), (b, hh, ww, cin)).reshape(-1, cin)
-        return patch.T @ g2  # [Cin, Cout]
-
-    dw = jax.lax.map(tap, jnp.arange(kh * kw)).reshape(kh, kw, cin, cout)
-    return dx, dw
+    # dw[i, j, c, o] = sum_{b, p} xp[b, p + (i, j), c] g[b, p, o]: a 'VALID' forward convolution
+    # with the channels as batch, the batch as the contracted feature and g as an H x W kernel.
+    dw = jax.lax.conv_general_dilated(
+        xp.transpose(3, 1, 2, 0), g.transpose(1, 2, 0, 3), (1, 1), "VALID",
+        dimension_numbers=("NHWC", "HWIO", "NHWC"))  # [Cin, kh, kw, Cout]
+    return dx, dw.transpose(1, 2, 0, 3)
 
 
 conv_same.defvjp(_conv_fwd, _conv_bwd)

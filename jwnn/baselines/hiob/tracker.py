@@ -119,6 +119,12 @@ def _push(xs, ts, valid, x, t, slot):
     return xs.at[slot].set(x), ts.at[slot].set(t), valid.at[slot].set(True)
 
 
+@lru_cache(maxsize=1)
+def _imagenet() -> VggParams:
+    """The ImageNet weights, read once per process (59 MB) and shared by every tracker."""
+    return load_vgg16()
+
+
 @lru_cache(maxsize=None)
 def _trainer(lr, max_steps, min_loss, update_steps):
     tr = make_trainer(lr, max_steps, min_loss, update_steps)
@@ -139,8 +145,9 @@ class HiobTracker:
     from the master seed, for tests) or a :class:`VggParams`. ``strategy``: a preset name of
     strategies.py or an :class:`UpdateRule`. Other keywords are :class:`HiobConfig` fields.
 
-    After each frame: ``conf`` (confidence), ``updated`` (bool); over the clip ``history`` (one
-    dict per frame) and ``timings`` (seconds per stage, see STAGES) with ``frames`` counted.
+    After each frame: ``conf`` (confidence), ``updated`` (bool); since the last ``init``:
+    ``history`` (one dict per frame), ``timings`` (seconds per stage, see STAGES; ``init`` holds
+    the whole first frame, compilation included when it is the first of its shapes) and ``frames``.
     """
 
     def __init__(self, name: str = "hiob", *, strategy: Union[str, UpdateRule] = "hgc", seed: int = 0,
@@ -167,7 +174,7 @@ class HiobTracker:
             if isinstance(spec, VggParams):
                 self._vgg = spec
             elif spec == "imagenet":
-                self._vgg = load_vgg16()
+                self._vgg = _imagenet()
             elif spec == "tiny":
                 self._vgg = random_vgg_params(self.seed + 1_000_003, TINY_WIDTHS)
             else:
@@ -191,6 +198,8 @@ class HiobTracker:
         box = as_box(box)
         check_box_in_frame(box, frame.shape)
         cfg = self.config
+        self.timings = {k: 0.0 for k in STAGES}
+        self.frames = 0
         t0 = time.perf_counter()
         vgg = self._vgg_params()
         key = jax.random.key(self.seed, impl=PRNG_IMPL)
