@@ -22,7 +22,7 @@ def _load(args):
     from jwnn.clips.clip import ClipError
 
     if args.clip == "default":
-        clip = make_dough_clip(seed=args.seed)
+        clip = make_dough_clip(seed=args.seed, n_frames=args.frames)
         if args.box is not None:
             raise SystemExit("jwnn follow: --box is not used with the built-in clip (it has exact boxes)")
         return clip
@@ -111,6 +111,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--camera", type=_camera, default=DEFAULT_CAMERA,
                    help=f"camera window: fraction of each frame side (default {DEFAULT_CAMERA}) or W,H pixels")
     p.add_argument("--seed", type=int, default=0, help="seed of the built-in clip (CLIP = default)")
+    p.add_argument("--frames", type=int, default=300, help="frames of the built-in clip (CLIP = default)")
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
