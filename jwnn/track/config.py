@@ -30,9 +30,9 @@ class TrackerConfig:
     policy: ``forget`` (DRASiW +1 / -1), ``reset`` (clear and retrain on the best window),
         ``accumulate`` (+1 only, capped), ``frozen`` (train on the first frame only).
     centre: ``plain`` centre of mass of the MI or ``robust`` (Tukey biweight) for the MI centre.
-    samples: sub-samples per cell side when resampling the frame to cells (1: the pixel at the
-        cell centre, exact for boxes of at most ``max_cells`` pixels; 2 or more average
-        ``samples x samples`` pixels per cell against aliasing in large boxes, at a cost).
+    samples: sub-samples per cell side when resampling the frame to cells: each cell is the mean
+        of ``samples x samples`` pixel reads (1: the pixel at the cell centre). The default 2
+        also smooths sub-pixel box positions; on the dough clip it halves TE against 1.
     counter_dtype: ``uint8`` (default; the cap must be <= 255), ``uint16`` or ``int32``.
     seed: seed of the n-tuple mapping.
     """
@@ -48,7 +48,7 @@ class TrackerConfig:
     filter_params: tuple = ()
     policy: str = "forget"
     centre: str = "plain"
-    samples: int = 1
+    samples: int = 2
     seed: int = 0
     completion: str = "wrap"
     counter_dtype: str = "uint8"

@@ -38,19 +38,14 @@ class TrackResult(NamedTuple):
         return float(len(self.step_seconds) / max(total, 1e-12))
 
 
-def _to_numpy(tree):
-    return jax.tree_util.tree_map(np.asarray, tree)
-
-
-def _slim(out: StepOutput) -> StepOutput:
-    """Drop the per-frame images (mental image, retina, response map) to save memory."""
-    return out._replace(mental=out.mental[:0], retina=out.retina[:0], response_map=out.response_map[:0])
+IMAGE_FIELDS = ("mental", "retina", "response_map")
 
 
 def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:
     """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
 
-    ``keep_images=False`` drops the per-frame mental images, retinas and response maps (memory).
+    ``keep_images=False`` drops the per-frame mental images, retinas and response maps (memory);
+    those fields are then empty arrays ``[T, 0]``.
     """
     config = config or TrackerConfig()
     n = len(clip)
@@ -62,8 +57,8 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     first = trk.output(state)
     jax.block_until_ready(first)
     compile_s = time.perf_counter() - tc
-    keep = (lambda o: o) if keep_images else _slim
-    outs = [keep(_to_numpy(first))]
+    keep = (lambda o: o) if keep_images else (lambda o: o._replace(**{f: None for f in IMAGE_FIELDS}))
+    outs = [keep(first)]  # device arrays; fetched to the host once, at the end
     steps = [0.0]
     bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
     for i in bar:
@@ -72,17 +67,18 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
         decode.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         state, out = trk.step(state, frame)
-        out = _to_numpy(out)  # waits for the step
+        out.box.block_until_ready()  # one executable: every output is ready with the box
         dt = time.perf_counter() - t0
         if i == 1:  # the first step compiles: count it as compilation, time a second call instead
             compile_s += dt
             t0 = time.perf_counter()
-            jax.block_until_ready(trk.step(state, frame))
+            trk.step(state, frame)[1].box.block_until_ready()
             dt = time.perf_counter() - t0
         steps.append(dt)
         outs.append(keep(out))
     steps[0] = steps[1] if n > 1 else 0.0  # init costs about one step
-    stacked = StepOutput(*[np.stack(f) for f in zip(*outs)])
+    host = jax.device_get(outs)
+    stacked = StepOutput(*[np.zeros((n, 0), np.float32) if f[0] is None else np.stack(f) for f in zip(*host)])
     return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina)
 
 

@@ -80,7 +80,8 @@ def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
 
     iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0])
     ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1])
-    pix = frame.at[iy[:, None], ix[None, :]].get(mode="clip").astype(jnp.float32)  # [hr*s, wr*s, 3]
+    rows = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
+    pix = jnp.take(rows, ix, axis=1, mode="clip").astype(jnp.float32)  # [hr*s, wr*s, 3]
     region = pix.reshape(hr, s, wr, s, 3).mean(axis=(1, 3))
     return region, in_y[:, None] & in_x[None, :]
 
