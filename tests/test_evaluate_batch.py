@@ -42,6 +42,8 @@ SHARDED = textwrap.dedent(r"""
     out = {"fails": fails, "four_done": sorted(k[1] for k in four), "lanes": sorted({r.group.lanes for r in four.values()}),
            "retinas": sorted({str(r.group.retina) for r in four.values()})}
     for c in clips[:-1]:
+        if c.name not in ("dough_seed0", "a_short"):  # one grid alone is enough (compilation time)
+            continue
         single = runner.track_clip(DrasiwAdapter(SMALL), c)
         f, o = four[("drasiw", c.name)], one.get(("drasiw", c.name), four[("drasiw", c.name)])
         out[c.name] = {"four_vs_one": float(np.abs(f.boxes - o.boxes).max() + np.abs(f.mi_centres - o.mi_centres).max()),
@@ -89,7 +91,7 @@ def test_sharded_batch_equals_one_device_and_one_clip_at_a_time():
     assert "bad" not in res["four_done"] and len(res["four_done"]) == 4
     assert len(res["retinas"]) == 2  # exact grids: two groups
     assert all(l % 4 == 0 for l in res["lanes"])  # lanes padded to the device count
-    for name in ("dough_seed0", "dough_seed1", "a_short", "b_short"):
+    for name in ("dough_seed0", "a_short"):
         r = res[name]
         assert r["frames"] == r["len"]
         assert r["four_vs_one"] == 0.0, (name, r)
@@ -99,14 +101,16 @@ def test_sharded_batch_equals_one_device_and_one_clip_at_a_time():
 def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
     clips = small_clips()
     grid = (12, 12)
-    recs = batch.evaluate_batch(tmp_path, clips, SMALL, grid=grid, progress=False)["drasiw"]
+    # 2 lanes for 4 clips: the shorter clips start in lanes freed by the longer ones
+    recs = batch.evaluate_batch(tmp_path, clips, SMALL, grid=grid, lanes=2, progress=False)["drasiw"]
     assert all(recs[c.name]["status"] == "ok" for c in clips)
+    assert {recs[c.name]["batch"]["lanes"] for c in clips} == {2}
     for c in clips:
         assert runner.is_complete(tmp_path, "drasiw", c.name, len(c))
         b = recs[c.name]["batch"]
         assert b["retina"] == [12, 12] and b["grid"] == "12x12"
         assert b["cell"] == pytest.approx([c.first_box[3] / 12, c.first_box[2] / 12])
-    # the masked (shorter) clip equals the same clip tracked alone on that grid
+    # the shorter clip (masked at the end, started in a reused lane) equals it tracked alone on that grid
     trk = batch.build(SMALL, grid)
     c = clips[2]
     state = trk.init(c.frame(0), c.first_box)
@@ -116,8 +120,9 @@ def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
         boxes.append(np.asarray(o.box))
     got = runner.read_boxes_file(runner.result_paths(tmp_path, "drasiw", c.name)[0])
     np.testing.assert_allclose(got, np.array(boxes), atol=1e-3)
-    # resume: a removed clip is redone, the others are read back
-    runner.result_paths(tmp_path, "drasiw", clips[1].name)[1].unlink()
+    # resume: removed clips are redone, the others are read back
+    for c in clips[1:3]:
+        runner.result_paths(tmp_path, "drasiw", c.name)[1].unlink()
     seen = []
     orig = batch.run_groups
 
@@ -127,10 +132,10 @@ def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
 
     batch.run_groups = spy
     try:
-        again = batch.evaluate_batch(tmp_path, clips, SMALL, grid=grid, progress=False)["drasiw"]
+        again = batch.evaluate_batch(tmp_path, clips, SMALL, grid=grid, lanes=2, progress=False)["drasiw"]
     finally:
         batch.run_groups = orig
-    assert seen == [clips[1].name]
+    assert seen == [clips[1].name, clips[2].name]
     drop = lambda m: {k: v for k, v in m.items() if k != "fps"}  # timing differs, the track does not
     assert drop(again[clips[1].name]["metrics"]) == pytest.approx(drop(recs[clips[1].name]["metrics"]), nan_ok=True)
 

@@ -16,7 +16,10 @@ the longest clip with a mask (a masked lane keeps its state). Grids (``grid=``):
 
 Sharding: the lane axis of every array (state leaves, frames, mask) is sharded over a 1-D
 ``jax.sharding.Mesh`` of the local devices (axis ``"clips"``) with ``NamedSharding`` under ``jit``;
-the lane count is padded to a multiple of the device count with masked dummy lanes. Several hosts:
+the lane count is a multiple of the device count (idle lanes are masked). A lane tracks its group's
+clips one after the other (longest first): when a clip ends, the next one is initialised in that
+lane while the other lanes step, so clips of different lengths do not leave lanes idle; the default
+lane count is the fewest for which the longest clip bounds the run (:func:`lane_count`). Several hosts:
 :func:`initialize` (``jax.distributed.initialize``) and :func:`process_share` (clips split by
 ``jax.process_index()``); each process runs its share on its own devices and writes its results
 into the shared output folder, which the report then gathers.
@@ -56,8 +59,9 @@ class Group:
     retina: tuple  # (h, w) cells
     clips: list  # indices into the clip list
     grid: str = "exact"
-    lanes: int = 0  # clips + dummy lanes (multiple of the device count)
+    lanes: int = 0  # parallel lanes (a multiple of the device count); each tracks clips in turn
     compile_seconds: float = 0.0
+    init_seconds: float = 0.0
     step_seconds: float = 0.0
     frames: int = 0
     error: str | None = None
@@ -165,143 +169,224 @@ def _make_compiled(group: Group, mesh: Mesh):
         kept = jax.tree_util.tree_map(lambda a, b: jnp.where(m, a, b), new, state)
         return kept, o.box, o.mi_centre
 
+    def select1(m, a, b):
+        return jax.tree_util.tree_map(lambda x, y: jnp.where(m, x, y), a, b)
+
     vinit = jax.jit(jax.vmap(init1), in_shardings=(sh, sh, sh), out_shardings=sh)
     vstep = jax.jit(jax.vmap(step1), in_shardings=(sh, sh, sh), out_shardings=sh)
-    return trk, vinit, vstep, sh
+    vselect = jax.jit(jax.vmap(select1), in_shardings=(sh, sh, sh), out_shardings=sh)
+    return trk, vinit, vstep, vselect, sh
 
 
 # ----------------------------------------------------------------------------- the lockstep run
+def lane_count(lengths: Sequence[int], devices: int, lanes: int | None = None) -> int:
+    """Lanes of a group: ``lanes`` if given, else enough that the longest clip bounds the run time
+    (``ceil(sum / max)``, at most one per clip); rounded up to a multiple of the device count."""
+    n = len(lengths)
+    if lanes is None:
+        lanes = min(n, max(1, math.ceil(sum(lengths) / max(lengths))))
+    lanes = max(1, min(int(lanes), n))
+    return -(-lanes // devices) * devices
+
+
+class _Lanes:
+    """Which clip and frame each lane of a group works on; a lane takes the next clip of the queue
+    (longest first) when its clip ends or fails."""
+
+    def __init__(self, order, n_lanes, lengths):
+        self.queue = list(order)
+        self.lengths = lengths
+        self.clip = [-1] * n_lanes
+        self.t = [0] * n_lanes
+        for k in range(n_lanes):
+            self.refill(k)
+
+    def refill(self, k):
+        self.clip[k] = self.queue.pop(0) if self.queue else -1
+        self.t[k] = 0
+
+    def current(self):
+        return list(zip(self.clip, self.t))
+
+    def advance(self, failed):
+        for k, ci in enumerate(self.clip):
+            if ci < 0:
+                continue
+            self.t[k] += 1
+            if self.t[k] >= self.lengths[ci] or ci in failed:
+                self.refill(k)
+
+    def drop_failed(self, failed):
+        for k, ci in enumerate(self.clip):
+            while self.clip[k] >= 0 and self.clip[k] in failed:
+                self.refill(k)
+
+    @property
+    def busy(self):
+        return any(ci >= 0 for ci in self.clip)
+
+
 def run_groups(
     clips: Sequence[Clip],
     groups: Sequence[Group],
     *,
     devices=None,
+    lanes: int | None = None,
     progress: bool = True,
     on_done: Callable[[Group, int, BatchClipResult], None] | None = None,
     on_fail: Callable[[Group, int, BaseException | str], None] | None = None,
     threads: int | None = None,
 ) -> dict[tuple[str, str], BatchClipResult]:
-    """Run every group in lockstep over time; returns ``{(group.name, clip.name): result}``.
+    """Run every group in lockstep; returns ``{(group.name, clip.name): result}``.
 
-    ``on_done(group, clip_index, result)`` is called as soon as a clip's last frame is tracked;
-    ``on_fail(group, clip_index, error)`` when a clip fails (its frame does not decode, or its
-    group does not compile or run); the other clips go on.
+    Each group has :func:`lane_count` lanes (``lanes`` overrides); a lane tracks its clips one after
+    the other, so clips of different lengths keep the lanes busy (a new clip is initialised in its
+    lane while the others step). ``on_done(group, clip_index, result)`` is called as soon as a clip's
+    last frame is tracked; ``on_fail(group, clip_index, error)`` when a clip fails (a frame does not
+    decode, or its group does not compile or run); the other clips go on.
     """
     devices = list(jax.local_devices() if devices is None else devices)
     mesh = _mesh(devices)
     nd = len(devices)
-    groups = [g for g in groups if g.clips]
-    lengths = np.array([len(c) for c in clips])
-    failed: set[int] = set()  # clip indices whose frames failed
+    lengths = [len(c) for c in clips]
+    failed: dict[int, BaseException] = {}
     results: dict[tuple[str, str], BatchClipResult] = {}
-    if not groups:
-        return results
-
-    def fail(g, ci, e):
-        if on_fail is not None:
-            on_fail(g, ci, e)
-
-    live = []  # (group, compiled, padded clip index list, per-lane buffers)
+    live = []
     for g in groups:
-        lanes = g.clips + [g.clips[0]] * (-len(g.clips) % nd)
-        g.lanes = len(lanes)
+        if not g.clips:
+            continue
+        order = sorted(g.clips, key=lambda ci: -lengths[ci])
+        L = lane_count([lengths[ci] for ci in g.clips], nd, lanes)
+        g.lanes = L
         try:
             comp = _compiled(g, mesh)
         except Exception as e:  # noqa: BLE001
             g.error = f"{type(e).__name__}: {e}"
             for ci in g.clips:
-                fail(g, ci, e)
+                on_fail and on_fail(g, ci, e)
             continue
         H = max(clips[ci].frame_shape[0] for ci in g.clips)
         W = max(clips[ci].frame_shape[1] for ci in g.clips)
-        T = int(max(lengths[ci] for ci in g.clips))
-        real = np.arange(len(lanes)) < len(g.clips)
-        buf = dict(boxes=np.full((len(lanes), T, 4), np.nan), mi=np.full((len(lanes), T, 2), np.nan),
-                   share=np.zeros(len(lanes)), state=None, H=H, W=W, T=T, real=real, lanes=lanes)
-        live.append((g, comp, buf))
-    T_all = max(b["T"] for _, _, b in live) if live else 0
-    needed = sorted({ci for g, _, _ in live for ci in g.clips})
+        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan)) for ci in g.clips}
+        live.append(dict(g=g, comp=comp, lanes=_Lanes(order, L, lengths), H=H, W=W, out=out,
+                         share={ci: 0.0 for ci in g.clips}, state=None, stepped=False, reported=set()))
+    if not live:
+        return results
 
     def decode(ci, t):
-        if t >= lengths[ci] or ci in failed:
-            return ci, None
+        if ci in failed:
+            return None
         try:
-            return ci, clips[ci].frame(t)
+            return clips[ci].frame(t)
         except Exception as e:  # noqa: BLE001
-            return ci, e
+            return e
+
+    def requests():
+        return sorted({(ci, t) for L in live if L["g"].error is None for ci, t in L["lanes"].current() if ci >= 0})
+
+    def report_fail(ci, e):
+        for L in live:
+            g = L["g"]
+            if ci in L["out"] and g.error is None and ci not in L["reported"]:
+                L["reported"].add(ci)
+                on_fail and on_fail(g, ci, e)
 
     pool = ThreadPoolExecutor(max_workers=threads or min(4, os.cpu_count() or 1))
-    submit = lambda t: [pool.submit(decode, ci, t) for ci in needed] if t < T_all else []
-    pending = submit(0)
-    bar = tqdm(total=sum(int(lengths[ci]) for g, _, _ in live for ci in g.clips), desc="batch",
-               unit="frame", disable=not progress)
+    pending = {r: pool.submit(decode, *r) for r in requests()}
+    bar = tqdm(total=sum(lengths[ci] for L in live for ci in L["g"].clips), desc="batch", unit="frame",
+               disable=not progress)
+    dummy_box = np.array([0, 0, 8, 8], np.float32)
     try:
-        for t in range(T_all):
+        while any(L["lanes"].busy and L["g"].error is None for L in live):
             frames = {}
-            for f in pending:
-                ci, fr = f.result()
+            for r, f in pending.items():
+                fr = f.result()
                 if isinstance(fr, BaseException):
-                    failed.add(ci)
-                    for g, _, _ in live:
-                        if ci in g.clips and g.error is None:
-                            fail(g, ci, fr)
+                    failed[r[0]] = fr
+                    report_fail(r[0], fr)
                 elif fr is not None:
-                    frames[ci] = fr
-            pending = submit(t + 1)  # decode the next frames while this step runs
-            for g, (trk, vinit, vstep, sh), buf in live:
-                if g.error is not None or t >= buf["T"]:
+                    frames[r] = fr
+            for L in live:
+                L["lanes"].drop_failed(failed)
+            missing = [r for r in requests() if r not in frames]  # lanes that moved to a new clip
+            for r in missing:
+                fr = decode(*r)
+                if isinstance(fr, BaseException):
+                    failed[r[0]] = fr
+                    report_fail(r[0], fr)
+                elif fr is not None:
+                    frames[r] = fr
+            cur = {id(L): L["lanes"].current() for L in live}
+            for L in live:  # advance now, so the next frames decode while this step runs
+                L["lanes"].advance(failed)
+            pending = {r: pool.submit(decode, *r) for r in requests()}
+            for L in live:
+                g = L["g"]
+                if g.error is not None:
                     continue
-                lanes = buf["lanes"]
-                batch = np.zeros((len(lanes), buf["H"], buf["W"], 3), np.uint8)
-                mask = np.zeros(len(lanes), bool)
-                for k, ci in enumerate(lanes):
-                    fr = frames.get(ci)
-                    if fr is not None:
-                        batch[k, : fr.shape[0], : fr.shape[1]] = fr
-                        mask[k] = buf["real"][k]
-                active = int(mask.sum())
+                trk, vinit, vstep, vselect, sh = L["comp"]
+                lane = cur[id(L)]
+                n = len(lane)
+                batch = np.zeros((n, L["H"], L["W"], 3), np.uint8)
+                new = np.zeros(n, bool)
+                run = np.zeros(n, bool)
+                for k, (ci, t) in enumerate(lane):
+                    fr = frames.get((ci, t)) if ci >= 0 else None
+                    if fr is None or ci in failed:
+                        continue
+                    batch[k, : fr.shape[0], : fr.shape[1]] = fr
+                    (new if t == 0 else run)[k] = True
+                if not (new.any() or run.any()):
+                    continue
                 try:
-                    t0 = time.perf_counter()
-                    if t == 0:
-                        boxes0 = np.stack([clips[ci].first_box for ci in lanes]).astype(np.float32)
-                        hw = np.array([clips[ci].frame_shape for ci in lanes], np.float32)
-                        state, box, mi = vinit(batch, boxes0, hw)
-                        box, mi = np.asarray(box), np.asarray(mi)
-                        g.compile_seconds += time.perf_counter() - t0
-                    else:
-                        state, box, mi = vstep(buf["state"], batch, mask)
-                        box, mi = np.asarray(box), np.asarray(mi)
+                    box = np.zeros((n, 4))
+                    mi = np.zeros((n, 2))
+                    if run.any():
+                        t0 = time.perf_counter()
+                        state, b, m = vstep(L["state"], batch, run)
+                        b, m = np.asarray(b), np.asarray(m)
                         dt = time.perf_counter() - t0
-                        if t == 1:  # compiled on this call: time a second (pure) call instead
+                        if not L["stepped"]:  # compiled on this call: time a second (pure) call
+                            L["stepped"] = True
                             g.compile_seconds += dt
                             t0 = time.perf_counter()
-                            jax.block_until_ready(vstep(buf["state"], batch, mask))
+                            jax.block_until_ready(vstep(L["state"], batch, run))
                             dt = time.perf_counter() - t0
                         g.step_seconds += dt
-                        g.frames += active
-                        if active:
-                            buf["share"][mask] += dt / active
+                        g.frames += int(run.sum())
+                        for k in np.flatnonzero(run):
+                            L["share"][lane[k][0]] += dt / run.sum()
+                        box[run], mi[run] = b[run], m[run]
+                        L["state"] = state
+                    if new.any():
+                        t0 = time.perf_counter()
+                        b0 = np.stack([clips[ci].first_box if ok else dummy_box
+                                       for (ci, _), ok in zip(lane, new)]).astype(np.float32)
+                        hw = np.array([clips[ci].frame_shape if ok else (L["H"], L["W"])
+                                       for (ci, _), ok in zip(lane, new)], np.float32)
+                        s0, b, m = vinit(batch, b0, hw)
+                        L["state"] = s0 if L["state"] is None else vselect(new, s0, L["state"])
+                        b, m = np.asarray(b), np.asarray(m)
+                        box[new], mi[new] = b[new], m[new]
+                        g.init_seconds += time.perf_counter() - t0
                 except Exception as e:  # noqa: BLE001 - the group fails, the others go on
                     g.error = f"{type(e).__name__}: {e}"
                     for ci in g.clips:
-                        if ci not in failed:
-                            fail(g, ci, e)
+                        if ci not in failed and (g.name, clips[ci].name) not in results:
+                            on_fail and on_fail(g, ci, e)
                     continue
-                buf["state"] = state
-                buf["boxes"][mask, t] = box[mask]
-                buf["mi"][mask, t] = mi[mask]
-                bar.update(active)
-                for k in np.flatnonzero(mask):
-                    ci = lanes[k]
+                active = new | run
+                bar.update(int(active.sum()))
+                for k in np.flatnonzero(active):
+                    ci, t = lane[k]
+                    L["out"][ci][0][t] = box[k]
+                    L["out"][ci][1][t] = mi[k]
                     if t == lengths[ci] - 1:
-                        T = int(lengths[ci])
-                        r = BatchClipResult(buf["boxes"][k, :T].copy(), buf["mi"][k, :T].copy(),
-                                            float(buf["share"][k]), g)
+                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g)
                         results[(g.name, clips[ci].name)] = r
-                        if on_done is not None:
-                            on_done(g, ci, r)
+                        on_done and on_done(g, ci, r)
     finally:
-        for f in pending:
+        for f in pending.values():
             f.cancel()
         pool.shutdown(wait=True)
         bar.close()
@@ -309,11 +394,13 @@ def run_groups(
 
 
 def run_batch(clips: Sequence[Clip], config: TrackerConfig | None = None, *, name: str = "drasiw",
-              grid="exact", devices=None, progress: bool = True, on_done=None, on_fail=None):
-    """One config over ``clips``, batched (see the module doc for ``grid``)."""
+              grid="exact", devices=None, lanes: int | None = None, progress: bool = True,
+              on_done=None, on_fail=None):
+    """One config over ``clips``, batched (see the module doc for ``grid``, :func:`run_groups`)."""
     config = config or TrackerConfig()
     groups = plan_groups(clips, config, name=name, grid=grid)
-    return run_groups(clips, groups, devices=devices, progress=progress, on_done=on_done, on_fail=on_fail)
+    return run_groups(clips, groups, devices=devices, lanes=lanes, progress=progress, on_done=on_done,
+                      on_fail=on_fail)
 
 
 # ----------------------------------------------------------------------------- with result files
@@ -339,7 +426,7 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
 
 
 def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resume: bool = True,
-                    devices=None, progress: bool = True) -> dict[str, dict[str, dict]]:
+                    devices=None, lanes: int | None = None, progress: bool = True) -> dict[str, dict[str, dict]]:
     """:func:`run_groups` writing each clip's result files as it finishes (runner layout), resuming
     (complete clips are dropped from the groups first) and recording failures."""
     from jwnn.evaluate import runner
@@ -364,13 +451,13 @@ def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resu
     def failed(g, ci, e):
         records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e)
 
-    run_groups(clips, todo, devices=devices, progress=progress, on_done=done, on_fail=failed)
+    run_groups(clips, todo, devices=devices, lanes=lanes, progress=progress, on_done=done, on_fail=failed)
     return records
 
 
 def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *, name: str = "drasiw",
-                   grid="exact", resume: bool = True, devices=None, progress: bool = True,
-                   distributed: bool = False) -> dict[str, dict[str, dict]]:
+                   grid="exact", resume: bool = True, devices=None, lanes: int | None = None,
+                   progress: bool = True, distributed: bool = False) -> dict[str, dict[str, dict]]:
     """Batched DRASiW evaluation of ``clips`` (Clip objects or paths) into ``out``.
 
     ``distributed=True``: this process takes only its :func:`process_share` of the clips (call
@@ -385,7 +472,7 @@ def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *,
     loaded = runner.load_clips(clips, lambda cn, e: records[name].__setitem__(
         cn, runner.write_failure(out, name, cn, e)))
     groups = plan_groups(loaded, config, name=name, grid=grid)
-    for k, v in evaluate_groups(out, loaded, groups, resume=resume, devices=devices,
+    for k, v in evaluate_groups(out, loaded, groups, resume=resume, devices=devices, lanes=lanes,
                                 progress=progress).items():
         records.setdefault(k, {}).update(v)
     return records

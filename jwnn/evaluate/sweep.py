@@ -120,7 +120,7 @@ def best(records: dict[str, dict[str, dict]], criterion: str = "auc") -> dict:
 
 def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, list], *,
               grid_mode="exact", criterion: str = "auc", resume: bool = True, devices=None,
-              progress: bool = True, distributed: bool = False, prefix: str = "drasiw") -> dict:
+              lanes: int | None = None, progress: bool = True, distributed: bool = False, prefix: str = "drasiw") -> dict:
     """Evaluate every setting of ``grid`` over ``clips`` in one lockstep batched run; write
     ``sweep.json`` / ``sweep.md`` into ``out`` and return the :func:`best` summary (plus settings)."""
     base = base or TrackerConfig()
@@ -133,7 +133,8 @@ def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, 
         for n, _ in named:
             runner.write_failure(out, n, cn, e)
     groups = [g for n, cfg in named for g in batch.plan_groups(loaded, cfg, name=n, grid=grid_mode)]
-    records = batch.evaluate_groups(out, loaded, groups, resume=resume, devices=devices, progress=progress)
+    records = batch.evaluate_groups(out, loaded, groups, resume=resume, devices=devices, lanes=lanes,
+                                    progress=progress)
     res = best(records, criterion)
     res["settings"] = {n: cfg.to_dict() for n, cfg in named}
     res["grid"] = grid
