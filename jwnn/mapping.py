@@ -213,3 +213,31 @@ def _window_index_cached(key: tuple, radius: int, stride: int) -> np.ndarray:
     index = index.astype(dtype)
     index.setflags(write=False)
     return index
+
+
+def make_independent_window(shape, n: int, seeds, radius: int, stride: int = 1, completion: str = "wrap",
+                            bit_order: str = "msb") -> Window:
+    """A window whose ``P`` positions each have their OWN mapping (seed ``seeds[p]``).
+
+    For 441 independent discriminators (counters ``[P, N, 2**n]``); ``words`` is None, so the
+    response map uses the plain gather. With every seed equal it equals :func:`make_window`.
+    """
+    shape = _check_shape(shape)
+    if len(shape) < 2:
+        raise ValueError(f"a prediction window needs a 2-D retina (h, w[, bits]); got shape {shape}")
+    side = 2 * radius + 1
+    seeds = list(seeds)
+    if len(seeds) != side * side:
+        raise ValueError(f"need one seed per window position ({side * side}); got {len(seeds)}")
+    region = region_shape_for(shape, radius, stride)
+    region_size = int(np.prod(region))
+    grid = np.indices(shape).reshape(len(shape), -1)
+    flat0 = np.append(np.ravel_multi_index(tuple(grid), region), -1)
+    offsets = window_offsets(region, shape, radius, stride)
+    rows = []
+    for p, seed in enumerate(seeds):
+        base = flat0[make_mapping(shape, n, seed, completion, bit_order).cells]  # [N, n]
+        rows.append(np.where(base < 0, region_size, base + offsets[p]))
+    index = np.stack(rows).astype(np.int32)
+    index.setflags(write=False)
+    return Window(index, None, int(radius), int(stride), region, tuple(shape))

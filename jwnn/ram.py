@@ -219,11 +219,23 @@ def response_map(counters, region_bits, window: Window, weights, threshold=0, me
     return ResponseMap(counts, counts.astype(jnp.float32) / num)
 
 
-def best_position(counts):
-    """Row-major first argmax of a ``[2R+1, 2R+1]`` map -> ``(dy, dx)`` displacement in steps."""
+def best_position(counts, ties: str = "first"):
+    """Argmax of a ``[2R+1, 2R+1]`` map -> ``(dy, dx)`` displacement in steps.
+
+    ``ties="first"`` (DESIGN.md): the first maximum in row-major order. ``ties="centre"``: among
+    equal maxima the one nearest the centre (no move), then row-major; a flat map then keeps the
+    box still instead of jumping to the top-left corner.
+    """
     side = counts.shape[-1]
     radius = side // 2
-    flat = jnp.argmax(counts.reshape(-1))  # argmax returns the first maximum: row-major ties
+    key = counts.reshape(-1).astype(jnp.float32)
+    if ties == "centre":
+        d = jnp.arange(side, dtype=jnp.float32) - radius
+        dist2 = (d[:, None] ** 2 + d[None, :] ** 2).reshape(-1)
+        key = key - dist2 / (2.0 * radius * radius + 1.0)  # < 1: only breaks ties between integers
+    elif ties != "first":
+        raise ValueError(f"ties must be 'first' or 'centre'; got {ties!r}")
+    flat = jnp.argmax(key)  # argmax returns the first maximum: row-major ties
     return flat // side - radius, flat % side - radius
 
 

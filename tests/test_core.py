@@ -297,3 +297,30 @@ def test_robust_centre_ignores_far_outliers():
     plain = np.asarray(mental.centre_of_mass(jnp.asarray(img)))
     robust = np.asarray(mental.robust_centre(jnp.asarray(img)))
     assert np.linalg.norm(robust - 15.0) < 1.0 < np.linalg.norm(plain - 15.0)
+
+
+def test_best_position_ties_centre_prefers_no_move():
+    flat = jnp.full((5, 5), 3, jnp.int32)
+    assert tuple(int(v) for v in ram.best_position(flat, "centre")) == (0, 0)
+    assert tuple(int(v) for v in ram.best_position(flat)) == (-2, -2)
+    counts = flat.at[0, 4].set(4)  # a strict maximum still wins wherever it is
+    assert tuple(int(v) for v in ram.best_position(counts, "centre")) == (-2, 2)
+    with pytest.raises(ValueError, match="ties"):
+        ram.best_position(flat, "random")
+
+
+def test_independent_mappings_match_reference():
+    from jwnn.mapping import make_independent_window
+
+    shape, n, R = (6, 5), 3, 1
+    seeds = list(range(9))
+    win = make_independent_window(shape, n, seeds, R)
+    maps = [make_mapping(shape, n, s) for s in seeds]
+    rng = np.random.default_rng(4)
+    M = rng.integers(0, 3, (9, maps[0].num_rams, 8)).astype(np.int32)
+    region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
+    out = ram.response_map(jnp.asarray(M), jnp.asarray(region), win, maps[0].weights)
+    ref = ref_response_map(M, region, [cells_as_ref(m) for m in maps], shape, R, 1, per_position=True)
+    assert np.array_equal(np.asarray(out.counts), ref)
+    same = make_independent_window(shape, n, [7] * 9, R)
+    assert np.array_equal(same.index, make_window(make_mapping(shape, n, 7), R).index)

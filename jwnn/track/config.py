@@ -30,6 +30,8 @@ class TrackerConfig:
     policy: ``forget`` (DRASiW +1 / -1), ``reset`` (clear and retrain on the best window),
         ``accumulate`` (+1 only, capped), ``frozen`` (train on the first frame only).
     centre: ``plain`` centre of mass of the MI or ``robust`` (Tukey biweight) for the MI centre.
+    ties: how equal best responses are resolved: ``first`` in row-major order (DESIGN.md) or the
+        ``centre``-most (a flat response map then does not move the box).
     samples: sub-samples per cell side when resampling the frame to cells: each cell is the mean
         of ``samples x samples`` pixel reads (1: the pixel at the cell centre). The default 2
         also smooths sub-pixel box positions; on the dough clip it halves TE against 1.
@@ -48,6 +50,7 @@ class TrackerConfig:
     filter_params: tuple = ()
     policy: str = "forget"
     centre: str = "plain"
+    ties: str = "first"
     samples: int = 2
     seed: int = 0
     completion: str = "wrap"
@@ -68,6 +71,8 @@ class TrackerConfig:
             raise ValueError(f"policy must be one of {POLICIES}; got {self.policy!r}")
         if self.centre not in CENTRES:
             raise ValueError(f"centre must be one of {CENTRES}; got {self.centre!r}")
+        if self.ties not in ("first", "centre"):
+            raise ValueError(f"ties must be 'first' or 'centre'; got {self.ties!r}")
         if self.completion not in COMPLETIONS:
             raise ValueError(f"completion must be one of {COMPLETIONS}; got {self.completion!r}")
         if self.counter_dtype not in ("uint8", "uint16", "int32"):

@@ -170,7 +170,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
     def step(state, frame):
         bits, fstate, cell = binarise(state.fstate, frame, state.pos, state.size, state.frame_hw)
         rm = ram.response_map(state.counters, bits, window, weights, config.threshold)
-        dy, dx = ram.best_position(rm.counts)
+        dy, dx = ram.best_position(rm.counts, config.ties)
         move = jnp.stack([dy, dx]).astype(jnp.float32) * s * cell
         limit = jnp.maximum(state.frame_hw - state.size, 0.0)
         pos = jnp.clip(state.pos + move, 0.0, limit)
