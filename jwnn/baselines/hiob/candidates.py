@@ -8,8 +8,8 @@ the bilinear interpolation of the summed-area table at its corners (exact). A ca
 the ROI; one with no area inside it scores -1.
 
 Lost rule: when the best score is <= 0, ``2c`` candidates are drawn with ``lost_spread`` (5x) the
-spread; when the best is then still <= ``min_conf`` (0.1) the previous box is kept with
-confidence 0.
+spread. Then (after the first draw or the second) a best score <= ``min_conf`` (0.1, the paper's
+min_conf) keeps the previous box with confidence 0.
 """
 from __future__ import annotations
 

@@ -3,7 +3,8 @@
 Input convention of the ImageNet weights: BGR, 0-255, minus the mean [103.939, 116.779, 123.68];
 3x3 convolutions with padding 1 and ReLU, 2x2 max-pool (stride 2, 'SAME' padding as in HIOB's
 TensorFlow graph, so odd sizes round up) after each of the first four blocks. The tracker uses
-conv4_3 (stride 8) and conv5_3 (stride 16, resized bilinearly to conv4_3's size).
+conv4_3 (stride 8) and conv5_3 (stride 16, resized bilinearly to conv4_3's size with half-pixel
+centres, jax.image.resize's convention; HIOB's TF1 resize aligned the corners differently).
 
 Parameters are a pytree: one tuple per block of ``(w, b)`` per conv layer in forward order, kernels
 HWIO ``[3, 3, in, out]`` and biases ``[out]`` (the nesting carries the block structure, so it is
