@@ -55,10 +55,14 @@ SHARDED = textwrap.dedent(r"""
 
 
 def small_clips():
-    """Four short clips of one frame size: two box sizes (two retina grids), three lengths."""
+    """Four short clips: two box sizes (two retina grids), three lengths, two frame sizes (a_short
+    has smaller frames, so it is padded in its batch)."""
+    from jwnn.clips import Clip
+
     a = make_dough_clip(seed=0, n_frames=24, size=(160, 120), dough_size=40)
     b = make_dough_clip(seed=1, n_frames=24, size=(160, 120), dough_size=26)
-    return [a, b, a.subclip(3, 17, name="a_short"), b.subclip(0, 20, name="b_short")]
+    small = np.stack([a.frame(i)[:88, :108] for i in range(3, 17)])
+    return [a, b, Clip("a_short", small, a.boxes[3:17]), b.subclip(0, 20, name="b_short")]
 
 
 class _BadFrames:

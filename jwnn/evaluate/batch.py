@@ -3,9 +3,10 @@
 Representation. The tracker's state carries its geometry as traced values (box position, box size,
 real frame size; the cell size is box size / retina cells), so clips that share one retina grid
 ``(h, w)`` in cells share one compiled step. A batch is therefore a *group*: one TrackerConfig, one
-retina grid, clips whose frames are zero-padded to the group's largest ``(H, W)`` (the real size in
-the state keeps the box inside the real frame and marks padded cells as outside), and clips padded to
-the longest clip with a mask (a masked lane keeps its state). Grids (``grid=``):
+retina grid, clips whose frames are edge-padded to the group's largest ``(H, W)`` (the real size in
+the state keeps the box inside the real frame and marks cells outside it; edge padding makes the
+reads equal to the clamped reads of the real frame alone), and a mask per lane and step (a masked
+lane keeps its state). Grids (``grid=``):
 
 - ``"exact"`` (default): group clips by their own grid ``config.retina_for(first box)``; every clip is
   tracked exactly as alone (same cells, same mapping), one compilation per distinct grid.
@@ -179,6 +180,18 @@ def _make_compiled(group: Group, mesh: Mesh):
 
 
 # ----------------------------------------------------------------------------- the lockstep run
+def _pad_into(dst: np.ndarray, frame: np.ndarray) -> None:
+    """Copy ``frame [h, w, 3]`` into ``dst [H, W, 3]``, repeating its last row and column (edge
+    padding): the tracker clamps reads to the array, so a padded frame reads exactly what the real
+    one reads alone, and a clip batched with larger frames is tracked as it is alone."""
+    h, w = frame.shape[:2]
+    dst[:h, :w] = frame
+    if w < dst.shape[1]:
+        dst[:h, w:] = frame[:, w - 1 : w]
+    if h < dst.shape[0]:
+        dst[h:] = dst[h - 1 : h]
+
+
 def lane_count(lengths: Sequence[int], devices: int, lanes: int | None = None) -> int:
     """Lanes of a group: ``lanes`` if given, else enough that the longest clip bounds the run time
     (``ceil(sum / max)``, at most one per clip); rounded up to a multiple of the device count."""
@@ -334,7 +347,7 @@ def run_groups(
                     fr = frames.get((ci, t)) if ci >= 0 else None
                     if fr is None or ci in failed:
                         continue
-                    batch[k, : fr.shape[0], : fr.shape[1]] = fr
+                    _pad_into(batch[k], fr)
                     (new if t == 0 else run)[k] = True
                 if not (new.any() or run.any()):
                     continue
