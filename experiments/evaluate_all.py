@@ -8,9 +8,9 @@ Phases (each resumable; the report is rewritten after each):
    retina grid (the median of the clips' own grids, per-clip cell size).
 2. the sweep (``SWEEP``) in one batched run on the same common grid; best setting by mean AUC.
 3. ``drasiw``: the default config one clip at a time, each on its own grid (the reference).
-4. ``drasiw-batch-exact``: the default config batched with clips grouped by their own grid.
 5. ``drasiw-best``: the best sweep setting one clip at a time on its own grid.
 6. MIL, KCF, CSRT (KCF / CSRT need opencv-contrib-python-headless; skipped with the reason if absent).
+4. (last) ``drasiw-batch-exact``: the default config batched with clips grouped by their own grid.
 
 Prints the markdown table (precision@20, AUC, SR, TE, fps; means over clips) and writes
 report.{json,md}, plots/ and sweep.{json,md} into ``--out``. fps: this machine's CPU, shared with
@@ -78,8 +78,6 @@ def main():
     phase("2", "sweep", do_sweep)
     phase("3", "drasiw", lambda: runner.run([("drasiw", lambda: DrasiwAdapter(base))], clips, out,
                                             progress=progress))
-    phase("4", "drasiw-batch-exact", lambda: batch.evaluate_batch(
-        out, clips, base, name="drasiw-batch-exact", grid="exact", progress=progress))
     if res.get("overall"):
         best_cfg = TrackerConfig.from_dict(res["settings"][res["overall"]])
         log["best_setting"] = {"name": res["overall"], "config": best_cfg.to_dict()}
@@ -94,6 +92,8 @@ def main():
             log.setdefault("skipped", {})[n] = why
             continue
         phase("6", n, lambda n=n: runner.run([n], clips, out, progress=progress))
+    phase("4", "drasiw-batch-exact", lambda: batch.evaluate_batch(
+        out, clips, base, name="drasiw-batch-exact", grid="exact", progress=progress))
     rep = report.write_report(out, trackers=[n for n in names if n in report.collect(out)], title="evaluate_all")
     (out / "evaluate_all.json").write_text(json.dumps(log, indent=1))
     keys = ("precision20", "auc", "sr", "te", "fps")

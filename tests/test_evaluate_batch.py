@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from jwnn.clips import make_dough_clip
 from jwnn.evaluate import batch, runner, sweep
@@ -205,3 +206,20 @@ def test_two_processes_split_and_gather(tmp_path):
     for n in names:
         got = runner.read_boxes_file(runner.result_paths(out, "drasiw", n)[0])
         np.testing.assert_allclose(got, local[("drasiw", n)].boxes, atol=1e-3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(h=st.integers(1, 9), w=st.integers(1, 9), dh=st.integers(0, 4), dw=st.integers(0, 4), seed=st.integers(0, 99))
+def test_edge_padding_matches_numpy_pad(h, w, dh, dw, seed):
+    f = np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    dst = np.zeros((h + dh, w + dw, 3), np.uint8)
+    batch._pad_into(dst, f)
+    np.testing.assert_array_equal(dst, np.pad(f, ((0, dh), (0, dw), (0, 0)), mode="edge"))
+
+
+def test_lane_count():
+    assert batch.lane_count([326, 50, 50, 50], 1) == 2  # ceil(476 / 326)
+    assert batch.lane_count([40] * 16, 1) == 16
+    assert batch.lane_count([40] * 3, 4) == 4  # a multiple of the device count
+    assert batch.lane_count([40] * 16, 1, lanes=5) == 5
+    assert batch.lane_count([40] * 2, 1, lanes=5) == 2  # never more lanes than clips (one device)
