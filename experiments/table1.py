@@ -353,7 +353,7 @@ def plots(out: Path, tasks: list[dict], filters: list[str], results: dict) -> li
     dough = [t for t in tasks if t["kind"] == DOUGH]
     if dough:
         T = max(t["stop"] for t in dough)
-        series, k = {}, None
+        series = {}
         for f in filters:
             te = np.full(T, np.nan)
             have = False
@@ -361,15 +361,14 @@ def plots(out: Path, tasks: list[dict], filters: list[str], results: dict) -> li
                 rec = results.get((t["name"], f))
                 if rec is not None and "error" not in rec:
                     te[t["start"]:t["stop"]] = rec["series"]["te"]
-                    k = rec["metrics"]["k"] if k is None else k
                     have = True
             if have:
                 series[LABELS.get(f, f)] = te
         if series:
             phases = [(t["phase"], t["start"], t["stop"]) for t in dough]
             paths.append(viz.plot_errors(out / "fig8_dough_phases.png", series, phases,
-                                         title="TE per phase of the dough clip (each phase tracked on its own)",
-                                         threshold=k, ylabel="TE (px)"))
+                                         title="TE per phase of the dough clip (each phase tracked on its own; "
+                                               "k differs per phase)", ylabel="TE (px)"))
     return paths
 
 
