@@ -69,22 +69,56 @@ def test_notebooks_are_saved_without_outputs():
                 assert cell.get("execution_count") is None, f"{name}: a code cell was saved with an execution count"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
-def test_notebook_runs(name, tmp_path, monkeypatch, notebook_env):
+def _execute(name, workdir: Path, env: dict, monkeypatch):
+    """Run notebook ``name`` in ``workdir`` with ``env`` added; returns the executed notebook."""
     problem = _kernel_ok()
     assert problem is None, problem
-    for k, v in notebook_env.items():
+    for k, v in env.items():
         monkeypatch.setenv(k, v)  # the kernel inherits this process's environment
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=TIMEOUT_S, kernel_name=KERNEL,
-                                     resources={"metadata": {"path": str(tmp_path)}})
+                                     resources={"metadata": {"path": str(workdir)}})
     t0 = time.perf_counter()
     try:
         client.execute()
     finally:
-        nbformat.write(nb, tmp_path / f"executed_{name}")  # for a look after a failure
-    seconds = time.perf_counter() - t0
-    print(f"{name}: {seconds:.0f} s")
+        nbformat.write(nb, workdir / f"executed_{name}")  # for a look after a failure
+    print(f"{name}: {time.perf_counter() - t0:.0f} s")
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors, errors
+    return nb
+
+
+def _stdout(nb) -> str:
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+                   if o.output_type == "stream")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_runs(name, tmp_path, monkeypatch, notebook_env):
+    _execute(name, tmp_path, notebook_env, monkeypatch)
+
+
+@pytest.mark.slow
+def test_compare_notebook_loads_an_eval_run(tmp_path, monkeypatch, notebook_env):
+    """03_compare reads a harness output folder (JWNN_EVAL_OUT) instead of running its own evaluation."""
+    import numpy as np
+
+    from jwnn.clips import make_dough_clip
+    from jwnn.evaluate import ReplayTracker, run, write_report
+
+    clip = make_dough_clip(seed=3, n_frames=30)
+    run_dir = tmp_path / "run"
+    shifted = clip.boxes + np.array([6.0, -4.0, 0.0, 0.0])
+    run([("truth", lambda: ReplayTracker(clip.boxes)), ("shifted", lambda: ReplayTracker(shifted))],
+        [clip], run_dir, progress=False)
+    rep = write_report(run_dir, plots=False)
+    assert set(rep) == {"truth", "shifted"}
+    work = tmp_path / "work"
+    work.mkdir()
+    nb = _execute("03_compare.ipynb", work, {**notebook_env, "JWNN_EVAL_OUT": str(run_dir)}, monkeypatch)
+    text = _stdout(nb)
+    assert f"loading the run in {run_dir}" in text, text
+    assert "trackers: ['shifted', 'truth']" in text or "trackers: ['truth', 'shifted']" in text, text
+    assert not (work / "eval_small").exists()  # nothing was evaluated
