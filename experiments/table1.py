@@ -143,7 +143,7 @@ def run_task(task: dict, filt: str, out: str) -> dict:
     from jwnn.track import TrackerConfig, track
 
     path = result_path(Path(out), task, filt)
-    rec = {"clip": task["name"], "filter": filt, "task": task}
+    rec = {"clip": task["name"], "filter": filt, "task": task, "code": code_version()}
     t0 = time.time()
     try:
         clip = load_task_clip(task)
@@ -300,17 +300,29 @@ def markdown_table(title: str, rows: dict, filters: list[str]) -> str:
     return "\n".join(lines)
 
 
+def code_version() -> str:
+    """``git describe`` of the checkout the report was made from ("-dirty" with local changes)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True,
+                              timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def report(out: Path, tasks: list[dict], filters: list[str], log: list[dict]) -> str:
     results = load_results(out, tasks, filters)
     groups = {"dough": [t for t in tasks if t["kind"] == DOUGH], "real": [t for t in tasks if t["kind"] != DOUGH]}
     titles = {"dough": "Built-in dough clip, one row per phase (the paper's sub-tasks)",
               "real": "Real clips (../shared/clips)"}
-    doc = {"filters": list(filters), "labels": {f: LABELS.get(f, f) for f in filters}, "tables": {}}
+    doc = {"filters": list(filters), "labels": {f: LABELS.get(f, f) for f in filters}, "code": code_version(),
+           "tables": {}}
     md = ["# Table I, measured", "",
           "TE: mean ± std of the distance (px) between the mental image's centre of mass and the true centre over the "
           "valid frames; TE ≤ k: the same until the first failure (CE > k = (w0 + h0)/4 + R); SR: share of the valid "
           "frames before the first failure. Default tracker settings per filter. best: highest SR, then lowest TE ≤ k. "
-          "mean row: frame-weighted TE, plain mean of SR over the rows.", ""]
+          "mean row: frame-weighted TE (± the std of the rows' means), plain mean of SR over the rows.", ""]
     for g, ts in groups.items():
         if not ts:
             continue
