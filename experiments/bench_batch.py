@@ -9,6 +9,7 @@ the clips' own grids), so they share one compiled step:
 
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
+  (both ``--repeats`` times, interleaved, the best of each reported);
 - devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
   on 4 devices and on 1 and compares every box and MI centre.
 
@@ -104,6 +105,7 @@ def main():
     ap.add_argument("--n-clips", type=int, default=16)
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.devices_check:
@@ -112,8 +114,12 @@ def main():
     import jax
 
     config, clips, grid = setup(args)
-    fps_alone = alone_fps(clips[: args.alone_clips], config, grid)
-    _, fps_batch, g = batch_run(clips, config, grid)
+    alone, batched = [], []
+    for _ in range(args.repeats):  # interleaved; the best of each (the CPU is shared)
+        alone.append(alone_fps(clips[: args.alone_clips], config, grid))
+        _, f, g = batch_run(clips, config, grid)
+        batched.append(f)
+    fps_alone, fps_batch = max(alone), max(batched)
     env = {k: v for k, v in os.environ.items()}
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env.setdefault("JAX_PLATFORMS", "cpu")
@@ -125,7 +131,8 @@ def main():
         "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
         "devices": jax.device_count(), "fps_one_clip_alone": round(fps_alone, 1),
         "fps_batch_total": round(fps_batch, 1), "ratio": round(fps_batch / fps_alone, 3),
-        "batch_compile_seconds": round(g.compile_seconds, 1), "four_devices": dev,
+        "fps_alone_runs": [round(v, 1) for v in alone], "fps_batch_runs": [round(v, 1) for v in batched],
+        "four_devices": dev,
         "cpu_count": os.cpu_count(),
     }))
 

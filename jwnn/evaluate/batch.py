@@ -340,7 +340,9 @@ def run_groups(
                 trk, vinit, vstep, vselect, sh = L["comp"]
                 lane = cur[id(L)]
                 n = len(lane)
-                batch = np.zeros((n, L["H"], L["W"], 3), np.uint8)
+                if L.get("frames") is None:  # one host buffer per group, refilled every step
+                    L["frames"] = np.zeros((n, L["H"], L["W"], 3), np.uint8)
+                batch = L["frames"]  # idle lanes keep stale pixels: they are masked
                 new = np.zeros(n, bool)
                 run = np.zeros(n, bool)
                 for k, (ci, t) in enumerate(lane):
