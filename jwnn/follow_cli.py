@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 FOLLOW_KEYS = ("frames", "pointing_error", "pointing_error_max", "target_offset", "failures", "frames_out",
-               "window_exits", "quality", "fps")
+               "window_exits", "frames_at_border", "quality", "fps")
 TRACK_KEYS = ("sr", "te", "te_until_failure", "ce", "precision20")
 
 

@@ -45,6 +45,7 @@ def test_follower_keeps_the_target_a_fixed_camera_loses():
     np.testing.assert_array_equal(moving.boxes, clip.boxes)
     assert moving.metrics["tracking"]["sr"] == 1.0 and moving.metrics["tracking"]["ce"] == 0.0
     assert moving.metrics["window_exits"] == 0
+    assert not moving.at_border.any() and not fixed.at_border.any()  # the window never had to leave the frame
     assert moving.camera_size == (80, 32) and moving.eps == 0.5
 
 
@@ -62,6 +63,14 @@ def test_pointing_error_and_offsets_are_what_they_say():
     # the camera window is integer, fixed in size and inside the frame
     assert np.all(r.camera[:, 2:] == [80, 32])
     assert np.all(r.camera[:, :2] >= 0) and np.all(r.camera[:, 0] + 80 <= 200) and np.all(r.camera[:, 1] + 32 <= 80)
+
+
+def test_window_stops_at_the_frame_border():
+    clip = walker_clip(T=20, x0=120)  # walks into the right edge of the frame
+    r = follow(clip, SMALL, camera=0.4, eps=1.0, progress=False)
+    assert r.at_border.any() and r.metrics["frames_at_border"] == int(r.at_border.sum())
+    assert r.camera[:, 0].max() == 200 - 80  # clamped, still inside the frame
+    assert r.metrics["failures"] == 0  # the target is still in view at the border
 
 
 def test_failures_count_each_exit():

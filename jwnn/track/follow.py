@@ -25,6 +25,8 @@ Metrics (the paper's, plus the tracking metrics in frame coordinates):
   is outside after being inside); ``frames_out`` counts the frames it is outside;
 - window exits: how many times the true centre leaves the prediction window (the box grown by the
   search margin, where the 441 discriminators look: the paper's failure count for a fixed camera);
+- frames at border: frames where the servo asked for a window beyond the frame (clamped; there
+  the camera cannot follow and the pointing error grows);
 - quality: mean best response (fraction of RAMs) over frames 1.., the paper's "classifiers" column;
 - the tracker's SR, CE, TE, ... of :func:`jwnn.metrics.summarize` on the boxes in frame coordinates.
 """
@@ -57,6 +59,7 @@ class FollowResult(NamedTuple):
     target_offset: np.ndarray  # [T] distance of the true centre from the camera centre (NaN: no truth)
     inside: np.ndarray  # [T] bool: the true centre lies inside the camera window (False: no truth)
     in_window: np.ndarray  # [T] bool: the true centre lies inside the prediction window
+    at_border: np.ndarray  # [T] bool: the servo wanted the window beyond the frame (it was clamped)
     velocity: np.ndarray  # [T, 2] (v, omega) after the servo update of each frame
     response: np.ndarray  # [T] best response (fraction of RAMs); frame 0: 1 (trained on it)
     step_seconds: np.ndarray  # [T] time inside the tracker per frame (frame 0: init)
@@ -145,12 +148,15 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     init_s = time.perf_counter() - t0
     cam = [np.r_[off, size]]
     boxes, mis, resp, vel, secs = [out.box], [out.mi_centre], [1.0], [np.zeros(2)], [init_s]
+    border = [False]
     v = omega = np.float32(0.0)
     cell = np.asarray(state.size, np.float64) / np.array(trk.retina, np.float64)  # (cy, cx) px per cell
     step_px = cell * config.stride
     bar = tqdm(range(1, T), desc=f"follow {clip.name}", unit="frame", disable=not progress, leave=False)
     for i in bar:
-        p = _clamp_camera(p + np.asarray(window_velocity(v, omega), np.float64), size, frame_hw)
+        want = p + np.asarray(window_velocity(v, omega), np.float64)
+        p = _clamp_camera(want, size, frame_hw)
+        border.append(bool(np.any(p != want)))
         img, off = crop(i, p)
         t0 = time.perf_counter()
         state, o = trk.step(state, img)
@@ -171,10 +177,10 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     if T > 2:  # init and the first step include compilation: count them as a typical step
         secs[0] = secs[1] = float(np.median(secs[2:]))
     return _result(clip, config, eps, size, cam, boxes_f, mis_f, np.stack(vel), np.array(resp), np.array(secs),
-                   margin_px)
+                   margin_px, np.array(border))
 
 
-def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px) -> FollowResult:
+def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px, border) -> FollowResult:
     cam_c = metrics.centre(cam)  # [T, 2]
     pointing = np.linalg.norm(metrics.centre(boxes) - cam_c, axis=1)
     valid = np.asarray(clip.valid, bool)
@@ -185,11 +191,12 @@ def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px
         lo, hi = boxes[:, :2] - margin_px, boxes[:, :2] + boxes[:, 2:] + margin_px
         in_window = valid & np.all((truth_c >= lo) & (truth_c < hi), axis=1)
     m = follow_metrics(pointing, offset, inside, in_window, valid, resp, secs)
+    m["frames_at_border"] = int(border.sum())
     if valid.any():
         m["tracking"] = metrics.summarize(boxes, clip.boxes, valid, radius=config.radius, mi_centres=mis,
                                           seconds=secs)
-    return FollowResult(cam, boxes, mis, pointing, offset, inside, in_window, vel, resp, secs, m, config, eps,
-                        tuple(size))
+    return FollowResult(cam, boxes, mis, pointing, offset, inside, in_window, border, vel, resp, secs, m, config,
+                        eps, tuple(size))
 
 
 def follow_metrics(pointing, offset, inside, in_window, valid, response, seconds) -> dict:
