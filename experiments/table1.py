@@ -121,7 +121,7 @@ def measure(result, clip) -> dict:
     te = metrics.point_error(result.outputs.mi_centre, clip.boxes)  # [T]
     ce = metrics.centre_error(result.boxes, clip.boxes)  # [T]
     k = metrics.sr_threshold(clip.first_box, cfg.radius)
-    counted = metrics._counted_by_sr(ce, valid, k)  # the frames SR counts (the library's one definition)
+    counted = metrics.counted_by_sr(ce, valid, k)  # the frames SR counts (the library's one definition)
     te_mean, te_std = _mean_std(te[valid])
     uf_mean, uf_std = _mean_std(te[counted])
     out = {

@@ -171,12 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default runs/<clip>)")
     _common(p)
     p.set_defaults(func=cmd_track)
-    for hook in ("jwnn.evaluate.cli_eval", "jwnn.cli_eval", "jwnn.follow_cli"):
-        try:
-            mod = __import__(hook, fromlist=["add_parser"])
-        except ImportError:
-            continue
-        mod.add_parser(sub)
+
+    from jwnn.cli_eval import add_eval_parser
+    from jwnn.follow_cli import add_parser as add_follow_parser
+
+    add_eval_parser(sub)
+    add_follow_parser(sub)
     return parser
 
 

@@ -142,7 +142,7 @@ def sr_threshold(first_box: Any, R: float = 10) -> float:
     return float((b[2] + b[3]) / 4.0 + R)
 
 
-def _counted_by_sr(err: np.ndarray, valid: np.ndarray, k: float) -> np.ndarray:
+def counted_by_sr(err: np.ndarray, valid: np.ndarray, k: float) -> np.ndarray:
     """``[T]`` bool: valid frames before the first valid frame whose error exceeds k (or is NaN)."""
     fail = valid & ~(err <= k)  # NaN error is a failure
     before_first_fail = np.cumsum(fail) == 0
@@ -156,14 +156,14 @@ def success_rate(err: Any, valid: Any, k: float) -> float:
     n = int(v.sum())
     if n == 0:
         return float("nan")
-    return float(_counted_by_sr(e, v, k).sum() / n)
+    return float(counted_by_sr(e, v, k).sum() / n)
 
 
 def te_until_failure(err: Any, valid: Any, k: float) -> float:
     """Mean error over the frames counted by SR (NaN when the very first valid frame fails)."""
     e = _per_frame(err, "err")
     v = _valid(valid, e.shape[0])
-    counted = _counted_by_sr(e, v, k)
+    counted = counted_by_sr(e, v, k)
     if not counted.any():
         return float("nan")
     return float(e[counted].mean())
@@ -243,7 +243,7 @@ def _summary(ce, te, ov, v, k, n_frames, seconds) -> dict:
         "frames": int(v.sum()),
         "ce": _mean(ce, v),
         "te": _mean(te, v),
-        "te_until_failure": _mean(te, _counted_by_sr(ce, v, k)),
+        "te_until_failure": _mean(te, counted_by_sr(ce, v, k)),
         "sr": success_rate(ce, v, k),
         "precision20": precision_at(ce, v, 20.0),
         "auc": auc(ov, v),

@@ -78,10 +78,7 @@ def write_video(path: Path, frames, fps: float = 20.0) -> Path:
 def plot_errors(path: Path, series: dict, phases=None, title: str = "", threshold: float | None = None,
                 ylabel: str = "error (px)") -> Path:
     """Error over time, one line per series (e.g. TE and CE, or one per filter), phases shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # headless machines fall back to Agg by themselves
 
     fig, ax = plt.subplots(figsize=(9, 3.6))
     if phases:
