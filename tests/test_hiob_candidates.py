@@ -48,8 +48,9 @@ def test_sat_score_matches_loop(seed, integer):
         boxes = np.round(boxes)
         boxes[:, 2:] = np.maximum(boxes[:, 2:], 1)
     boxes[0] = [20, 20, 2, 2]  # fully outside -> -1
+    boxes = boxes.astype(np.float32).astype(np.float64)  # the reference sees the same float32 boxes
     got = np.asarray(_score(jnp.asarray(mask), jnp.asarray(boxes, jnp.float32)))
-    np.testing.assert_allclose(got, np_score(mask, boxes), atol=2e-5)
+    np.testing.assert_allclose(got, np_score(mask, boxes), atol=3e-4)  # float32 SAT differences (worst of 800 seeds: 9.4e-5)
     assert got[0] == -1.0
 
 
