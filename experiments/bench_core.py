@@ -39,7 +39,7 @@ def setup(n, seed=0):
     win = make_window(m, RADIUS)
     rng = np.random.default_rng(seed)
     region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
-    M = rng.integers(0, 4, (m.num_rams, 2**n)).astype(np.int32)
+    M = rng.integers(0, 4, (m.num_rams, 2**n)).astype(np.uint8)  # the tracker's counter dtype
     return m, win, region, M
 
 
@@ -65,7 +65,7 @@ def main():
             out["forget_mental_ms"] = median_ms(fm, Mj, addr, reps=args.reps)
             # 32 independent memories and regions at once
             rng = np.random.default_rng(1)
-            Mb = jnp.asarray(rng.integers(0, 4, (32,) + M.shape).astype(np.int32))
+            Mb = jnp.asarray(rng.integers(0, 4, (32,) + M.shape).astype(np.uint8))
             bb = jnp.asarray(rng.integers(0, 2, (32,) + win.region_shape).astype(np.uint8))
             fv = jax.jit(jax.vmap(lambda M, b, win=win, w=m.weights: ram.response_map(M, b, win, w).counts))
             vms = median_ms(fv, Mb, bb, reps=max(20, args.reps // 4))
