@@ -101,7 +101,7 @@ class DRASiWClassifier:
         except KeyError as e:
             raise ValueError(f"label {e.args[0]!r} is not one of the classes {self.classes_.tolist()}") from None
         addr = ram.batch_addresses(bits, self.mapping_)
-        self.counters_ = ram.train_batch(self.counters_, addr, jnp.asarray(labels), len(self.classes_))
+        self.counters_ = ram.train_batch(self.counters_, addr, jnp.asarray(labels))
         return self
 
     # -- prediction -----------------------------------------------------------------------

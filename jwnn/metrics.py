@@ -179,28 +179,27 @@ def precision_at(ce: Any, valid: Any, threshold: float = 20.0) -> float:
     return float(np.sum(v & (e <= threshold)) / n)
 
 
+def _share_curve(values: Any, valid: Any, thresholds: np.ndarray, what: str, above: bool):
+    """``(thresholds [K], share [K])`` of valid frames whose value is above (or at most) each threshold."""
+    x = _per_frame(values, what)
+    v = _valid(valid, x.shape[0])
+    n = int(v.sum())
+    if n == 0:
+        return thresholds, np.full(thresholds.shape, np.nan)
+    hit = v[None, :] & ((x[None, :] > thresholds[:, None]) if above else (x[None, :] <= thresholds[:, None]))  # [K, T]
+    return thresholds, hit.sum(axis=1) / n
+
+
 def precision_curve(ce: Any, valid: Any, thresholds: Sequence[float] | None = None):
     """``(thresholds [K], precision [K])``: share of valid frames with CE <= each threshold."""
     t = PRECISION_THRESHOLDS if thresholds is None else np.asarray(thresholds, dtype=np.float64)
-    e = _per_frame(ce, "ce")
-    v = _valid(valid, e.shape[0])
-    n = int(v.sum())
-    if n == 0:
-        return t, np.full(t.shape, np.nan)
-    hit = v[None, :] & (e[None, :] <= t[:, None])  # [K, T]
-    return t, hit.sum(axis=1) / n
+    return _share_curve(ce, valid, t, "ce", above=False)
 
 
 def success_curve(iou_values: Any, valid: Any, thresholds: Sequence[float] | None = None):
     """``(thresholds [K], success [K])``: share of valid frames with IoU > each threshold."""
     t = AUC_THRESHOLDS if thresholds is None else np.asarray(thresholds, dtype=np.float64)
-    o = _per_frame(iou_values, "iou")
-    v = _valid(valid, o.shape[0])
-    n = int(v.sum())
-    if n == 0:
-        return t, np.full(t.shape, np.nan)
-    hit = v[None, :] & (o[None, :] > t[:, None])  # [K, T]
-    return t, hit.sum(axis=1) / n
+    return _share_curve(iou_values, valid, t, "iou", above=True)
 
 
 def auc(iou_values: Any, valid: Any) -> float:

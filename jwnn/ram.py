@@ -83,7 +83,7 @@ def forget(counters, addr, cap: int):
     return _saturate(new, None, counters.dtype).astype(counters.dtype)
 
 
-def train_batch(counters, addr, labels, num_classes: int):
+def train_batch(counters, addr, labels):
     """Train ``C`` class discriminators ``[C, N, 2**n]`` on a batch: ``addr [B, N]``, ``labels [B]``."""
     _check_counters(counters)
     j = jnp.broadcast_to(jnp.arange(addr.shape[1]), addr.shape)  # [B, N]
@@ -91,12 +91,6 @@ def train_batch(counters, addr, labels, num_classes: int):
     counts = jnp.zeros(counters.shape, jnp.int32).at[c, j, addr].add(1)
     new = _saturate(counters.astype(jnp.int32) + counts, None, counters.dtype)
     return new.astype(counters.dtype)
-
-
-def lookup(counters, addr):
-    """``[..., N]`` counter values addressed by ``addr [..., N]`` (counters ``[N, 2**n]``)."""
-    j = jnp.arange(counters.shape[-2])
-    return counters[j, addr]
 
 
 def response(counters, addr, threshold: int = 0):

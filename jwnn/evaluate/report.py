@@ -132,6 +132,20 @@ def curves(records: dict[str, dict[str, dict]]) -> dict[str, dict]:
     return out
 
 
+def _curve_plot(plt, path: Path, x, lines: dict, xlabel: str, ylabel: str, title: str, loc: str) -> Path:
+    """One OTB-style curve plot: ``lines = {tracker: (curve, score shown in the legend)}``."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for t, (curve, score) in lines.items():
+        ax.plot(x, curve, label=f"{t} [{score:.3f}]")
+    ax.set(xlabel=xlabel, ylabel=ylabel, title=title, ylim=(0, 1))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc=loc, framealpha=0.8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot(records: dict[str, dict[str, dict]], folder, per_clip: bool = True) -> list[Path]:
     """Write the precision, success and per-clip error plots into ``folder``; returns their paths."""
     import matplotlib
@@ -144,26 +158,13 @@ def plot(records: dict[str, dict[str, dict]], folder, per_clip: bool = True) -> 
     written = []
     cv = curves(records)
     order = sorted(cv, key=lambda t: -float(np.mean(cv[t]["success"])))
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    for t in sorted(cv, key=lambda t: -float(cv[t]["precision"][20])):
-        ax.plot(metrics.PRECISION_THRESHOLDS, cv[t]["precision"], label=f"{t} [{cv[t]['precision'][20]:.3f}]")
-    ax.set(xlabel="location error threshold (px)", ylabel="precision", title="Precision plot", ylim=(0, 1))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left", framealpha=0.8)
-    fig.tight_layout()
-    fig.savefig(folder / "precision.png", dpi=110)
-    plt.close(fig)
-    written.append(folder / "precision.png")
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    for t in order:
-        ax.plot(metrics.AUC_THRESHOLDS, cv[t]["success"], label=f"{t} [{float(np.mean(cv[t]['success'])):.3f}]")
-    ax.set(xlabel="overlap threshold (IoU)", ylabel="success rate", title="Success plot (AUC)", ylim=(0, 1))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
-    fig.tight_layout()
-    fig.savefig(folder / "success.png", dpi=110)
-    plt.close(fig)
-    written.append(folder / "success.png")
+    by_p20 = sorted(cv, key=lambda t: -float(cv[t]["precision"][20]))
+    written.append(_curve_plot(plt, folder / "precision.png", metrics.PRECISION_THRESHOLDS,
+                               {t: (cv[t]["precision"], cv[t]["precision"][20]) for t in by_p20},
+                               "location error threshold (px)", "precision", "Precision plot", "upper left"))
+    written.append(_curve_plot(plt, folder / "success.png", metrics.AUC_THRESHOLDS,
+                               {t: (cv[t]["success"], float(np.mean(cv[t]["success"]))) for t in order},
+                               "overlap threshold (IoU)", "success rate", "Success plot (AUC)", "lower left"))
     if per_clip:
         clips = sorted({c for t in records.values() for c in t})
         for c in clips:
