@@ -267,3 +267,47 @@ def bleach(values) -> Bleached:
     a, b = r1[k_used], r2[k_used]
     conf = jnp.where(a > 0, 1.0 - b / jnp.maximum(a, 1), 0.0)
     return Bleached(resp, level, conf)
+
+
+# ----------------------------------------------------------------------------------------------
+# real-valued memories: the address of every RAM at every window position, and table lookups
+
+
+def address_map(region_bits, window: Window, weights) -> jax.Array:
+    """``[N, 2R+1, 2R+1]`` address of every RAM at every window position (the packed kernel's addresses).
+
+    ``addr[j, dy, dx]`` is the address tuple ``j`` reads when the retina sits at displacement
+    ``(dy - R, dx - R)`` steps; it equals ``window_addresses(region_bits, window.index, weights)``
+    reshaped. With these, any number of memories (or score tables) are read with one flat gather
+    each, and the windows a tracker trains on (the best one, a ring of surroundings, distractor
+    peaks) are slices of the same array: no second address computation.
+    """
+    if tuple(region_bits.shape) != tuple(window.region_shape):
+        raise ValueError(f"region bits have shape {tuple(region_bits.shape)}; the window expects {window.region_shape}")
+    if window.words is None:
+        raise ValueError("address_map needs a shared-mapping window with R <= 15 (window.words)")
+    packed = pack_region(region_bits, window)  # [L] words, one per (cell, bit) plus the zero word
+    words = packed[jnp.asarray(window.words)]  # [n, N, dy] packed words of every tuple bit
+    dxs = jnp.arange(window.side, dtype=jnp.uint32)
+    addr = None
+    for k, w in enumerate(np.asarray(weights)):  # static unroll over the n bits of a tuple
+        place = int(w).bit_length() - 1
+        term = ((words[k, :, :, None] >> dxs) & 1).astype(jnp.int32) << place  # [N, dy, dx]
+        addr = term if addr is None else addr | term
+    return addr
+
+
+def table_map(table, addr) -> jax.Array:
+    """``[2R+1, 2R+1]`` sum over RAMs of ``table[j, addr[j, dy, dx]]``: one flat gather.
+
+    ``table [N, 2**n]`` holds any per-address value (a score, a log ratio of two memories, the
+    0/1 of ``counters > b``, which makes this the plain response map).
+    """
+    return table_values(table, addr).sum(0)
+
+
+def table_values(table, addr) -> jax.Array:
+    """``table[j, addr[j, ...]]`` for addresses ``addr [N, ...]`` (the values a window reads)."""
+    num, locs = table.shape
+    offs = (jnp.arange(num, dtype=jnp.int32) * locs).reshape((num,) + (1,) * (addr.ndim - 1))
+    return table.reshape(-1)[addr + offs]

@@ -13,6 +13,9 @@ Filters (name: settings with defaults -> bits per cell B, fstate):
 - ``kirsch``: threshold=24 (grey levels of step contrast) -> B = 1, ``()``
 - ``graycolour`` (alias ``graycode``): levels=8 -> B = 3 * ceil(log2 levels), ``()``
 - ``grabcut``: iterations=3, seed=0 -> B = 1, ``()``; runs on the host (``jittable=False``)
+- ``multi``: codes=("opponent", "census"), levels=4, census=4, census_threshold=4, orientations=4,
+  gradient_threshold=8, likelihood_levels=3, alpha=0.5, bins=(16, 4, 4) -> B = the codes' planes, ``()``
+  (several codes per cell: colour, opponent, census, gradient, likelihood; see :mod:`jwnn.encode.multi`)
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ from jwnn.encode.graycolour import graycolour
 from jwnn.encode.gregor import gregor
 from jwnn.encode.kalman import kalman
 from jwnn.encode.kirsch import kirsch
+from jwnn.encode.multi import multi
 from jwnn.encode.otsu import otsu
 
 FILTERS: dict[str, Callable[..., Filter]] = {
@@ -33,6 +37,7 @@ FILTERS: dict[str, Callable[..., Filter]] = {
     "kirsch": kirsch,
     "graycolour": graycolour,
     "grabcut": grabcut,
+    "multi": multi,
 }
 # DESIGN.md's data-flow diagram calls the Gray-code colour filter "graycode"
 ALIASES: dict[str, str] = {"graycode": "graycolour"}
@@ -63,4 +68,5 @@ __all__ = [
     "kirsch",
     "graycolour",
     "grabcut",
+    "multi",
 ]
