@@ -10,11 +10,18 @@ from jwnn.mapping import COMPLETIONS, check_tuple_size
 
 POLICIES = ("forget", "reset", "accumulate", "frozen")
 CENTRES = ("plain", "robust")
+MEMORIES = ("single", "two_class")
+VOTES = ("ratio", "hit")
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Settings of the DRASiW tracker (defaults from the pizza-making papers where they say).
+    """Settings of the DRASiW tracker.
+
+    ``TrackerConfig()`` is the default tracker, chosen by measurement on real clips (README,
+    experiments/ablation.py); ``TrackerConfig.paper()`` is the pizza-making papers' tracker exactly
+    (one DRASiW memory, Gregor filter, n = 8, R = 10, a fixed box). Every setting below the
+    papers' ones is a lever of the default that can be switched off (its "off" value in brackets).
 
     n: tuple size (address bits per RAM).
     radius: window radius R; the prediction window has (2R+1)^2 = 441 positions at R = 10.
@@ -37,17 +44,40 @@ class TrackerConfig:
         also smooths sub-pixel box positions; on the dough clip it halves TE against 1.
     counter_dtype: ``uint8`` (default; the cap must be <= 255), ``uint16`` or ``int32``.
     seed: seed of the n-tuple mapping.
+
+    Levers beyond the papers:
+
+    memory: ``two_class`` (an object and a surroundings memory, :mod:`jwnn.track.memory`) or
+        [``single``] (the papers' one DRASiW memory, trained by ``policy``).
+    rate, surround_rate: learning (and forgetting) rates of the object and surroundings memories.
+    surround: distance of the ring of surroundings windows, as a fraction of R; distractors: how
+        many of the strongest peaks away from the best window also train the surroundings [0].
+    vote: ``ratio`` (per-RAM log ratio of the two memories: only what belongs to the target
+        votes, counted by value) or [``hit``] (seen / not seen in each memory).
+    eps, score_clip: the log ratio's prior count and bound.
+    scales: box size factors probed every frame [``(1.0,)``]; aspect: also probe the aspect
+        ratio changes ``(1 + a, 1 / (1 + a))`` [0]; scale_penalty: score factor of any probe other
+        than the plain one; scale_rate: how far the box size follows the chosen probe per frame.
+    velocity: weight of the last displacement in the constant-velocity prior that centres the
+        search [0: no prior]; coarse: stride of one more, wider probe [0: none], taken when it
+        beats the fine search by ``coarse_margin``.
+    recover: scan the frame for a lost target [False]: lost when the best score falls below
+        ``lost_threshold`` of the reference, re-acquired when a window of the scan reaches
+        ``reacquire`` of it; ``scan_tiles`` search regions a frame at window stride ``scan_stride``.
+    subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
+    learn_threshold: the memory learns only while the best score is at least this share of its
+        running reference [0: always].
     """
 
-    n: int = 8
-    radius: int = 10
+    n: int = 6
+    radius: int = 8
     stride: int = 1
-    max_cells: int = 70
+    max_cells: int = 16
     cap: int = 8
     init_repeats: int = 8
     threshold: int = 0
-    filter: str = "gregor"
-    filter_params: tuple = ()
+    filter: str = "multi"
+    filter_params: tuple = (("codes", "colour+census+likelihood"), ("levels", 4))
     policy: str = "forget"
     centre: str = "plain"
     ties: str = "first"
@@ -55,6 +85,28 @@ class TrackerConfig:
     seed: int = 0
     completion: str = "wrap"
     counter_dtype: str = "uint8"
+    memory: str = "two_class"
+    rate: float = 0.05
+    surround_rate: float = 0.1
+    surround: float = 1.0
+    distractors: int = 4
+    vote: str = "ratio"
+    eps: float = 0.01
+    score_clip: float = 4.0
+    scales: tuple = (0.96, 1.0, 1.04)
+    aspect: float = 0.0
+    scale_penalty: float = 0.97
+    scale_rate: float = 0.6
+    velocity: float = 0.0
+    coarse: int = 0
+    coarse_margin: float = 1.1
+    learn_threshold: float = 0.0
+    subcell: bool = True
+    recover: bool = False
+    lost_threshold: float = 0.3
+    reacquire: float = 0.6
+    scan_tiles: int = 4
+    scan_stride: int = 2
 
     def __post_init__(self):
         check_tuple_size(self.n)
@@ -80,9 +132,57 @@ class TrackerConfig:
         limit = {"uint8": 255, "uint16": 65535, "int32": 2**31 - 1}[self.counter_dtype]
         if self.cap > limit:
             raise ValueError(f"cap {self.cap} does not fit counter_dtype {self.counter_dtype} (max {limit})")
+        if self.memory not in MEMORIES:
+            raise ValueError(f"memory must be one of {MEMORIES}; got {self.memory!r}")
+        if self.vote not in VOTES:
+            raise ValueError(f"vote must be one of {VOTES}; got {self.vote!r}")
+        for name in ("subcell", "recover"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"TrackerConfig.{name} must be True or False; got {getattr(self, name)!r}")
+        for name in ("scan_tiles", "scan_stride"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"TrackerConfig.{name} must be an int >= 1; got {v!r}")
+        for name in ("distractors", "coarse"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ValueError(f"TrackerConfig.{name} must be an int >= 0; got {v!r}")
+        if self.coarse == 1:
+            raise ValueError("TrackerConfig.coarse is a window stride >= 2 (0 turns the coarse probe off)")
+        for name, lo, hi in (("rate", 0.0, 1.0), ("surround_rate", 0.0, 1.0), ("scale_rate", 0.0, 1.0),
+                             ("velocity", 0.0, 1.0), ("scale_penalty", 0.0, 1.0), ("learn_threshold", 0.0, 1.0),
+                             ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi):
+                raise ValueError(f"TrackerConfig.{name} must be a number in [{lo}, {hi}]; got {v!r}")
+        for name in ("surround", "eps", "score_clip", "coarse_margin"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (math.isfinite(v) and v > 0):
+                raise ValueError(f"TrackerConfig.{name} must be a number > 0; got {v!r}")
+        if not isinstance(self.aspect, (int, float)) or not (0.0 <= self.aspect < 1.0):
+            raise ValueError(f"TrackerConfig.aspect must be in [0, 1); got {self.aspect!r}")
+        scales = (self.scales,) if isinstance(self.scales, (int, float)) else tuple(self.scales)
+        if not scales or any(not isinstance(f, (int, float)) or isinstance(f, bool) or not (0.5 <= f <= 2.0) for f in scales):
+            raise ValueError(f"TrackerConfig.scales must be size factors in [0.5, 2]; got {self.scales!r}")
+        if len(set(float(f) for f in scales)) != len(scales):
+            raise ValueError(f"TrackerConfig.scales lists a factor twice: {self.scales!r}")
+        object.__setattr__(self, "scales", tuple(float(f) for f in scales))
         if isinstance(self.filter_params, dict):
             object.__setattr__(self, "filter_params", tuple(sorted(self.filter_params.items())))
         make_filter(self.filter, **dict(self.filter_params))  # validates name and parameters
+
+    @classmethod
+    def paper(cls, **changes) -> "TrackerConfig":
+        """The pizza-making papers' tracker, exactly: one DRASiW memory, Gregor filter, n = 8,
+        R = 10, a 70-cell retina, forgetting with cap 8, a fixed box (``changes`` override)."""
+        return cls(**{**PAPER, **changes})
+
+    @property
+    def preset(self) -> str | None:
+        """``"paper"`` or ``"default"`` when this config is one of the presets, else None."""
+        if self == TrackerConfig.paper():
+            return "paper"
+        return "default" if self == TrackerConfig() else None
 
     def replace(self, **changes) -> "TrackerConfig":
         return dataclasses.replace(self, **changes)
@@ -110,4 +210,14 @@ class TrackerConfig:
             raise ValueError(f"unknown tracker settings {sorted(unknown)}; known: {sorted(known)}")
         if "filter_params" in d and isinstance(d["filter_params"], dict):
             d["filter_params"] = tuple(sorted(d["filter_params"].items()))
+        if isinstance(d.get("scales"), list):
+            d["scales"] = tuple(d["scales"])
         return cls(**d)
+
+
+# The papers' tracker: every lever off (the values TrackerConfig had before the levers existed).
+PAPER = dict(n=8, radius=10, stride=1, max_cells=70, cap=8, init_repeats=8, threshold=0, filter="gregor",
+             filter_params=(), policy="forget", centre="plain", ties="first", samples=2, seed=0,
+             completion="wrap", counter_dtype="uint8", memory="single", distractors=0, vote="hit",
+             scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False)
+PRESETS = ("default", "paper")

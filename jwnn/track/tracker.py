@@ -5,6 +5,24 @@ binarise it, evaluate the whole (2R+1)^2 response map in one gather/sum, move th
 window, train/forget the memory on that window, and project the memory back into a mental image
 whose centre of mass is the tracked point.
 
+Beyond the papers (each a :class:`TrackerConfig` setting, off in the ``paper`` preset):
+
+- ``memory="two_class"``: an object and a surroundings memory on the same mapping
+  (:mod:`jwnn.track.memory`); a window scores the sum of the per-RAM log ratios, read with one
+  table lookup from the address map of the search region (:func:`jwnn.ram.address_map`);
+- ``scales`` / ``aspect``: *probes* of the search region at several box sizes (the retina grid and
+  the memory stay fixed, the cell size changes); the best probe wins with ``scale_penalty`` on any
+  change, and the box size follows it at ``scale_rate``;
+- ``velocity``: a constant-velocity prior that centres the search where the target is going;
+- ``coarse``: one more probe at window stride ``coarse`` (a search ``coarse`` times wider), taken
+  only when it beats the fine probes by ``coarse_margin``;
+- ``learn_threshold``: the memory learns only while the best score is at least this share of its
+  running reference (a lost or occluded target is not learned);
+- ``recover``: below ``lost_threshold`` the target is lost; the following frames scan the whole
+  frame, ``scan_tiles`` search regions a frame at window stride ``scan_stride`` (the last position,
+  then a lattice of tiles in turn), with the same memory and no learning, until a window scores
+  ``reacquire`` times the reference again. One ``lax.cond``: a frame pays for the branch it takes.
+
 Geometry: the retina is the initial box cut into ``h x w`` cells (``TrackerConfig.retina_for``);
 cell size (pixels per cell, per axis), box position and frame size are traced values in the state,
 so one compiled step serves every clip with the same retina grid and (padded) frame shape, and
@@ -20,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jwnn import mental, ram
+from jwnn.track import memory
 from jwnn.encode.base import Geometry
 from jwnn.interface import as_box, check_box_in_frame, check_frame
 from jwnn.mapping import make_mapping, make_window
@@ -28,12 +47,17 @@ from jwnn.track.policies import POLICIES, imprint
 
 
 class TrackerState(NamedTuple):
-    counters: jax.Array  # [N, 2**n] the shared memory of the 441 discriminators
+    counters: Any  # [N, 2**n] the shared memory of the 441 discriminators (memory="single"), or a
+    #                jwnn.track.memory.TwoClass of two float32 [N, 2**n] memories (memory="two_class")
     pos: jax.Array  # [2] float32 (y, x) top-left of the box in frame pixels
-    size: jax.Array  # [2] float32 (h, w) box size in pixels (fixed: the retina is the first box)
+    size: jax.Array  # [2] float32 (h, w) box size in pixels (fixed unless scales / aspect probe it)
     frame_hw: jax.Array  # [2] float32 (H, W) of the real frame (frames may be zero-padded in batches)
     fstate: Any  # the binarisation filter's state
     t: jax.Array  # () int32 frame index
+    velocity: jax.Array  # [2] float32 (dy, dx) smoothed motion per frame in pixels (0 without the prior)
+    reference: jax.Array  # () float32 running mean of the best score on learned frames
+    lost: jax.Array  # () bool: the last frame's confidence fell below lost_threshold (recover scans)
+    lost_frames: jax.Array  # () int32 frames spent scanning since the target was lost
 
 
 class StepOutput(NamedTuple):
@@ -47,6 +71,8 @@ class StepOutput(NamedTuple):
     mental: jax.Array  # [h, w] mental image, max-normalised
     retina: jax.Array  # [h, w] binarised retina at the chosen window (bits summed over planes)
     shift: jax.Array  # [2] int32 (dy, dx) best displacement in window steps
+    scale: jax.Array  # [2] float32 (sy, sx) size factor of the chosen probe (1, 1 without scales)
+    learned: jax.Array  # () bool whether the memory learned on this frame
 
 
 class DRASiWTracker(NamedTuple):
@@ -98,42 +124,120 @@ def _confidence(counts):
     return jnp.where(best > 0, 1.0 - second / jnp.maximum(best, 1.0), 0.0)
 
 
+class Probe(NamedTuple):
+    """One look at the search region: box size factor ``(sy, sx)``, window stride, score factor."""
+
+    factor: tuple  # (sy, sx) box size factor
+    stride: int  # window stride in retina cells
+    weight: float  # positive scores are multiplied by it, negative ones divided (1 for the plain probe)
+
+
+def probes_for(config: TrackerConfig) -> tuple:
+    """The static list of probes of a config; probe 0 is always the plain one (factor 1, stride s)."""
+    s = config.stride
+    out = [Probe((1.0, 1.0), s, 1.0)]
+    sizes = [float(f) for f in config.scales if float(f) != 1.0]
+    out += [Probe((f, f), s, config.scale_penalty) for f in sizes]
+    if config.aspect > 0:
+        q = 1.0 + config.aspect
+        out += [Probe((q, 1.0 / q), s, config.scale_penalty), Probe((1.0 / q, q), s, config.scale_penalty)]
+    if config.coarse:
+        out.append(Probe((1.0, 1.0), config.coarse, 1.0 / config.coarse_margin))
+    return tuple(out)
+
+
+def _ring(by, bx, d: int, side: int):
+    """``[8]`` rows and columns of the ring of displacement ``d`` around ``(by, bx)``, clipped to the map."""
+    ring = np.array([(-d, 0), (d, 0), (0, -d), (0, d), (-d, -d), (-d, d), (d, -d), (d, d)], np.int32)
+    return jnp.clip(by + ring[:, 0], 0, side - 1), jnp.clip(bx + ring[:, 1], 0, side - 1)
+
+
+def _subcell(score, by, bx):
+    """``[2]`` sub-step offset of the peak ``(by, bx)`` of ``score``: the vertex of the parabola
+    through the peak and its neighbours on each axis, in [-0.5, 0.5] (0 at the map's border)."""
+    side = score.shape[0]
+    f = score.astype(jnp.float32)
+    def axis(prev, peak, nxt, inside):
+        curv = prev - 2.0 * peak + nxt
+        off = jnp.where(curv < 0, 0.5 * (prev - nxt) / jnp.where(curv < 0, curv, -1.0), 0.0)
+        return jnp.where(inside, jnp.clip(off, -0.5, 0.5), 0.0)
+    ym, yp = jnp.clip(by - 1, 0, side - 1), jnp.clip(by + 1, 0, side - 1)
+    xm, xp = jnp.clip(bx - 1, 0, side - 1), jnp.clip(bx + 1, 0, side - 1)
+    oy = axis(f[ym, bx], f[by, bx], f[yp, bx], (by > 0) & (by < side - 1))
+    ox = axis(f[by, xm], f[by, bx], f[by, xp], (bx > 0) & (bx < side - 1))
+    return jnp.stack([oy, ox])
+
+
+def _weighted(score, weight: float):
+    """A probe's score map with its weight (a penalty < 1 makes it lose ties and near-ties)."""
+    if weight == 1.0:
+        return score
+    score = score.astype(jnp.float32)
+    return jnp.where(score > 0, score * weight, score / weight)
+
+
 @lru_cache(maxsize=32)
 def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
     """Build (once per config and retina grid) the tracker's pure, jit-compiled functions."""
     h, w = retina
     R, s = config.radius, config.stride
-    margin = R * s
-    geom = Geometry((h, w), margin)
     filt = config.make_filter()
     B = filt.bits_per_cell
     shape = (h, w) if B == 1 else (h, w, B)
     mapping = make_mapping(shape, config.n, config.seed, config.completion)
-    window = make_window(mapping, R, s)
     weights = mapping.weights
+    probes = probes_for(config)
+    strides_used = {p.stride for p in probes} | ({config.scan_stride} if config.recover else set())
+    windows = {st: make_window(mapping, R, st) for st in sorted(strides_used)}
+    geoms = {st: Geometry((h, w), R * st) for st in windows}
+    two_class = config.memory == "two_class"
     policy = POLICIES[config.policy]
     strength = min(config.init_repeats, config.cap)
     dtype = jnp.dtype(config.counter_dtype)
-    region_cells = geom.region_shape
+    num, locs = mapping.num_rams, 2**config.n
+    side = 2 * R + 1
+    factors = jnp.asarray([p.factor for p in probes], jnp.float32)  # [K, 2]
+    strides = jnp.asarray([p.stride for p in probes], jnp.float32)  # [K]
+    ring_d = max(1, int(round(config.surround * R)))
+    grid = jnp.array([h, w], jnp.float32)
+    yy, xx = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
 
-    def binarise(fstate, frame, pos, size, frame_hw, first=False):
-        cell = size / jnp.array([h, w], jnp.float32)
-        region, inside = sample_region(frame, pos, cell, frame_hw, region_cells, margin, config.samples)
+    def binarise(fstate, frame, pos, size, frame_hw, stride=s, first=False):
+        geom = geoms[stride]
+        cell = size / grid
+        region, inside = sample_region(frame, pos, cell, frame_hw, geom.region_shape, geom.margin, config.samples)
         if first:
             fstate = filt.init(region, geom)
         bits, fstate = filt.apply(fstate, region, geom)  # [Hr, Wr, B]
         bits = bits.astype(jnp.uint8) * inside[..., None].astype(jnp.uint8)
         return (bits if B > 1 else bits[..., 0]), fstate, cell
 
-    def describe(state, counts, shift, retina_bits):
-        cell = state.size / jnp.array([h, w], jnp.float32)
-        mi = mental.as_plane(mental.mental_image(state.counters, mapping))  # [h, w]
+    def centre_window(bits, dy, dx, stride):
+        start = ((dy + R) * stride, (dx + R) * stride) + ((0,) if B > 1 else ())
+        return jax.lax.dynamic_slice(bits, start, shape)
+
+    def score_table(counters):
+        if two_class:
+            return memory.score_table(counters, config.vote, config.eps, config.score_clip)
+        return None
+
+    def look(counters, table, bits, stride):
+        """One probe's score map ``[side, side]`` and what training needs from it."""
+        if two_class:
+            addr = ram.address_map(bits, windows[stride], weights)  # [N, side, side]
+            return ram.table_map(table, addr), addr
+        rm = ram.response_map(counters, bits, windows[stride], weights, config.threshold)
+        return rm.counts, None
+
+    def describe(state, score, shift, retina_bits, factor, learned, confidence):
+        cell = state.size / grid
+        mem = state.counters.obj if two_class else state.counters
+        mi = mental.as_plane(mental.mental_image(mem, mapping))  # [h, w]
         c_plain = mental.centre_of_mass(mi)
         c_rob = mental.robust_centre(mi)
         to_xy = lambda c: jnp.stack([state.pos[1] + c[1] * cell[1], state.pos[0] + c[0] * cell[0]])
         box = jnp.stack([state.pos[1], state.pos[0], state.size[1], state.size[0]])
-        num = mapping.num_rams
-        best = counts.max().astype(jnp.float32) / num
+        best = score.max().astype(jnp.float32) / num
         plain_xy, robust_xy = to_xy(c_plain), to_xy(c_rob)
         return StepOutput(
             box=box,
@@ -141,16 +245,24 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
             mi_centre=robust_xy if config.centre == "robust" else plain_xy,
             mi_centre_robust=robust_xy,
             response=best,
-            confidence=_confidence(counts),
-            response_map=counts.astype(jnp.float32) / num,
+            confidence=confidence,
+            response_map=score.astype(jnp.float32) / num,
             mental=mental.normalise(mi),
             retina=mental.as_plane(retina_bits.astype(jnp.float32)),
             shift=shift,
+            scale=factor,
+            learned=learned,
         )
 
-    def centre_window(bits, dy, dx):
-        start = ((dy + R) * s, (dx + R) * s) + ((0,) if B > 1 else ())
-        return jax.lax.dynamic_slice(bits, start, shape)
+    def surroundings(addr, by, bx, score):
+        """``[K, N]`` addresses of the surroundings windows: the ring and the distractor peaks."""
+        ys, xs = _ring(by, bx, ring_d, side)
+        picks = [addr[:, ys, xs].T]  # [8, N]
+        if config.distractors:
+            far = (jnp.abs(yy - by) > 2) | (jnp.abs(xx - bx) > 2)
+            _, idx = jax.lax.top_k(jnp.where(far, score, -jnp.inf).reshape(-1), config.distractors)
+            picks.append(addr.reshape(num, -1)[:, idx].T)  # [D, N]
+        return jnp.concatenate(picks, 0)
 
     def init(frame, box, frame_hw=None):
         frame = jnp.asarray(frame)
@@ -158,26 +270,137 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         hw = jnp.array(frame.shape[:2], jnp.float32) if frame_hw is None else jnp.asarray(frame_hw, jnp.float32)
         pos, size = jnp.stack([box[1], box[0]]), jnp.stack([box[3], box[2]])
         bits, fstate, _ = binarise(None, frame, pos, size, hw, first=True)
-        win = centre_window(bits, 0, 0)
-        counters = imprint(jnp.zeros((mapping.num_rams, 2**config.n), dtype), ram.addresses(win, mapping), strength)
-        return TrackerState(counters, pos, size, hw, fstate, jnp.zeros((), jnp.int32))
+        win = centre_window(bits, 0, 0, s)
+        obj = ram.addresses(win, mapping)  # [N]
+        if two_class:
+            addr = ram.address_map(bits, windows[s], weights)  # [N, side, side]
+            rings = [addr[:, ys, xs].T for ys, xs in (_ring(R, R, d, side) for d in sorted({max(1, ring_d // 2), ring_d}))]
+            counters = memory.init(obj[None], jnp.concatenate(rings, 0), locs)
+            reference = ram.table_values(score_table(counters), obj).sum()
+        else:
+            counters = imprint(jnp.zeros((num, locs), dtype), obj, strength)
+            reference = jnp.asarray(num, jnp.float32)
+        zero2 = jnp.zeros(2, jnp.float32)
+        return TrackerState(counters, pos, size, hw, fstate, jnp.zeros((), jnp.int32), zero2, reference.astype(jnp.float32),
+                            jnp.zeros((), bool), jnp.zeros((), jnp.int32))
 
     def output(state):
-        side = 2 * R + 1
-        counts = jnp.zeros((side, side), jnp.int32)
-        return describe(state, counts, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8))
+        counts = jnp.zeros((side, side), jnp.float32 if two_class else jnp.int32)
+        return describe(state, counts, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
+                        jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32))
+
+    def follow(state, frame):
+        table = score_table(state.counters)
+        start = state.pos + state.velocity
+        looks = []
+        for p in probes:  # static: one score map per probe, every one a compiled gather
+            size_p = state.size * jnp.asarray(p.factor, jnp.float32) if p.factor != (1.0, 1.0) else state.size
+            pos_p = start + (state.size - size_p) / 2 if p.factor != (1.0, 1.0) else start
+            bits, fstate_p, cell = binarise(state.fstate, frame, pos_p, size_p, state.frame_hw, p.stride)
+            score, addr = look(state.counters, table, bits, p.stride)
+            looks.append((pos_p, size_p, cell, bits, fstate_p, score, addr))
+        fstate = looks[0][4]
+        if len(probes) == 1:  # the papers' tracker: the first maximum (or the centre-most), exactly as ram
+            k = jnp.zeros((), jnp.int32)
+            score = looks[0][5]
+            dy, dx = ram.best_position(score, config.ties)
+            by, bx = dy + R, dx + R
+        else:
+            maps = jnp.stack([_weighted(lk[5], p.weight) for lk, p in zip(looks, probes)])  # [K, side, side]
+            flat = jnp.argmax(maps.reshape(-1))  # ties: the first probe (the plain one), then row-major
+            k, rest = flat // (side * side), flat % (side * side)
+            by, bx = rest // side, rest % side
+            dy, dx = by - R, bx - R
+            score = jnp.stack([lk[5] for lk in looks])[k]
+        pick = lambda i: looks[0][i] if len(probes) == 1 else jnp.stack([lk[i] for lk in looks])[k]
+        pos_k, size_k, cell_k = pick(0), pick(1), pick(2)
+        stride_k = strides[k] if len(probes) > 1 else float(s)
+        steps = jnp.stack([dy, dx]).astype(jnp.float32)
+        if config.subcell:  # a parabola through the peak and its two neighbours, per axis
+            steps = steps + _subcell(score, by, bx)
+        move = steps * stride_k * cell_k
+        factor = factors[k]
+        size = state.size
+        if len(probes) > 1:
+            size = state.size * (1.0 + config.scale_rate * (factor - 1.0))
+            size = jnp.clip(size, 4.0, state.frame_hw)
+        new_pos = pos_k + move + (size_k - size) / 2 if len(probes) > 1 else pos_k + move
+        limit = jnp.maximum(state.frame_hw - size, 0.0)
+        pos = jnp.clip(new_pos, 0.0, limit)
+        best = score.reshape(-1)[by * side + bx].astype(jnp.float32)
+        confidence = best / jnp.maximum(state.reference, 1e-6)
+        learned = confidence >= config.learn_threshold
+        if two_class:
+            addr = looks[0][6] if len(probes) == 1 else jnp.stack([lk[6] for lk in looks])[k]  # [N, side, side]
+            obj = addr[:, by, bx]  # [N] the chosen window's addresses
+            trained = memory.update(state.counters, obj[None], surroundings(addr, by, bx, score),
+                                    config.rate, config.surround_rate)
+            counters = jax.tree.map(lambda a, b: jnp.where(learned, a, b), trained, state.counters)
+            win = centre_window(pick(3), dy, dx, s) if len(set(p.stride for p in probes)) == 1 else None
+        else:
+            if len(set(p.stride for p in probes)) == 1:
+                win = centre_window(pick(3), dy, dx, s)
+            else:  # probes of several strides: slice each probe's own window, keep the chosen one
+                win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
+            trained = policy(state.counters, ram.addresses(win, mapping), config.cap, strength)
+            counters = trained if config.learn_threshold <= 0 else jnp.where(learned, trained, state.counters)
+        if win is None:
+            win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
+        velocity = state.velocity
+        if config.velocity > 0:
+            velocity = config.velocity * (pos - state.pos) + (1.0 - config.velocity) * state.velocity
+        reference = jnp.where(learned, 0.9 * state.reference + 0.1 * best, state.reference) if two_class else state.reference
+        lost = state.lost
+        if config.recover:  # a frame below lost_threshold keeps the last box: the scan starts from there
+            lost = confidence < config.lost_threshold
+            pos, size = jnp.where(lost, state.pos, pos), jnp.where(lost, state.size, size)
+        new = TrackerState(counters, pos, size, state.frame_hw, fstate, state.t + 1, velocity, reference,
+                           lost, jnp.zeros((), jnp.int32))
+        conf_out = confidence if two_class else _confidence(score)
+        return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out)
+
+    def scan(state, frame):
+        """A lost target: look at ``scan_tiles`` regions of the frame, re-acquire on a strong window."""
+        table = score_table(state.counters)
+        c = config.scan_stride
+        cell = state.size / grid
+        spacing = (2 * R * c + 1) * cell  # [2] px covered by one tile's window positions
+        tiles_yx = jnp.maximum(jnp.ceil(state.frame_hw / spacing), 1.0).astype(jnp.int32)  # [2]
+        total = tiles_yx[0] * tiles_yx[1]
+        looks = []
+        for k in range(config.scan_tiles):
+            if k == 0:
+                pos_k = state.pos  # where the target was lost
+            else:
+                i = (state.lost_frames * (config.scan_tiles - 1) + (k - 1)) % total
+                centre = (jnp.stack([i // tiles_yx[1], i % tiles_yx[1]]).astype(jnp.float32) + 0.5) \
+                    * state.frame_hw / tiles_yx.astype(jnp.float32)
+                pos_k = centre - state.size / 2
+            bits, _, _ = binarise(state.fstate, frame, pos_k, state.size, state.frame_hw, c)
+            score, _ = look(state.counters, table, bits, c)
+            looks.append((pos_k, bits, score.astype(jnp.float32)))
+        maps = jnp.stack([lk[2] for lk in looks])  # [tiles, side, side]
+        flat = jnp.argmax(maps.reshape(-1))
+        k, rest = flat // (side * side), flat % (side * side)
+        by, bx = rest // side, rest % side
+        dy, dx = by - R, bx - R
+        best = maps.reshape(-1)[flat]
+        pos_k = jnp.stack([lk[0] for lk in looks])[k]
+        found = best >= config.reacquire * state.reference
+        limit = jnp.maximum(state.frame_hw - state.size, 0.0)
+        cand = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)
+        pos = jnp.where(found, cand, state.pos)
+        win = jnp.stack([centre_window(lk[1], dy, dx, c) for lk in looks])[k]
+        new = state._replace(pos=pos, t=state.t + 1, velocity=jnp.zeros(2, jnp.float32), lost=~found,
+                             lost_frames=state.lost_frames + 1)
+        out = describe(new, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
+                       jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6))
+        return new, out
 
     def step(state, frame):
-        bits, fstate, cell = binarise(state.fstate, frame, state.pos, state.size, state.frame_hw)
-        rm = ram.response_map(state.counters, bits, window, weights, config.threshold)
-        dy, dx = ram.best_position(rm.counts, config.ties)
-        move = jnp.stack([dy, dx]).astype(jnp.float32) * s * cell
-        limit = jnp.maximum(state.frame_hw - state.size, 0.0)
-        pos = jnp.clip(state.pos + move, 0.0, limit)
-        win = centre_window(bits, dy, dx)
-        counters = policy(state.counters, ram.addresses(win, mapping), config.cap, strength)
-        new = TrackerState(counters, pos, state.size, state.frame_hw, fstate, state.t + 1)
-        return new, describe(new, rm.counts, jnp.stack([dy, dx]).astype(jnp.int32), win)
+        if not config.recover:
+            return follow(state, frame)
+        return jax.lax.cond(state.lost, scan, follow, state, frame)
 
     return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable)
 

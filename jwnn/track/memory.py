@@ -1,0 +1,68 @@
+"""The two-class memory of the default tracker: the object and its surroundings on one mapping.
+
+Two counter arrays ``[N, 2**n]`` over the same n-tuple mapping: ``obj`` learns the windows the
+tracker chooses, ``sur`` the windows around them (a ring at a fixed distance and the strongest
+distractor peaks of the response map). Counters are real-valued and forget exponentially: a
+training step is ``M <- (1 - rate) M + rate * mean_k onehot(a_k)``, so each RAM's row stays a
+frequency distribution over its ``2**n`` addresses (it sums to 1 once trained) and a pattern not
+seen for ``1 / rate`` frames fades, the soft form of the papers' bleaching in training.
+
+A window scores ``sum_j T[j, a_j]`` with the score table ``T`` (random ferns read the same way):
+
+- ``vote="ratio"``: ``T = clip(log((obj + eps) / (sur + eps)), -c, c)``, the naive-Bayes log
+  likelihood ratio of object against surroundings: RAMs whose address is typical of the object and
+  rare around it vote strongly, RAMs that read background inside the box (seen just as often in
+  the ring) vote about 0, so only the target's part of the retina counts;
+- ``vote="hit"``: ``T = [obj > f] - [sur > f]`` with ``f = floor`` (seen / not seen in each memory,
+  the papers' ``counter > 0`` rule applied to both memories), the ablation of counting by value.
+
+Every function is pure; one table lookup serves both memories (the table is built once a frame).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+VOTES = ("ratio", "hit")
+
+
+class TwoClass(NamedTuple):
+    obj: jax.Array  # [N, 2**n] float32 address frequencies of the object windows
+    sur: jax.Array  # [N, 2**n] float32 address frequencies of the surroundings windows
+
+
+def frequencies(addr, locations: int) -> jax.Array:
+    """``[N, locations]`` mean one-hot of the addresses ``addr [K, N]`` of ``K`` windows."""
+    k, num = addr.shape
+    j = jnp.broadcast_to(jnp.arange(num), addr.shape)  # [K, N]
+    return jnp.zeros((num, locations), jnp.float32).at[j, addr].add(1.0 / k)
+
+
+def init(obj_addr, sur_addr, locations: int) -> TwoClass:
+    """A memory trained once: ``obj_addr [K0, N]`` object windows, ``sur_addr [K1, N]`` surroundings."""
+    return TwoClass(frequencies(obj_addr, locations), frequencies(sur_addr, locations))
+
+
+def learn(memory, addr, rate) -> jax.Array:
+    """One forgetting training step of one memory ``[N, L]`` on windows ``addr [K, N]``."""
+    return (1.0 - rate) * memory + rate * frequencies(addr, memory.shape[-1])
+
+
+def update(mem: TwoClass, obj_addr, sur_addr, rate: float, surround_rate: float) -> TwoClass:
+    """Train the object memory on ``obj_addr [K0, N]`` and the surroundings on ``sur_addr [K1, N]``."""
+    return TwoClass(learn(mem.obj, obj_addr, rate), learn(mem.sur, sur_addr, surround_rate))
+
+
+def score_table(mem: TwoClass, vote: str = "ratio", eps: float = 0.01, clip: float = 4.0,
+                floor: float = 0.01) -> jax.Array:
+    """``[N, 2**n]`` float32 score of every address of every RAM (see the module docstring)."""
+    if vote == "ratio":
+        return jnp.clip(jnp.log((mem.obj + eps) / (mem.sur + eps)), -clip, clip)
+    if vote == "hit":
+        return (mem.obj > floor).astype(jnp.float32) - (mem.sur > floor).astype(jnp.float32)
+    raise ValueError(f"vote must be one of {VOTES}; got {vote!r}")
+
+
+__all__ = ["TwoClass", "VOTES", "frequencies", "init", "learn", "update", "score_table"]
