@@ -5,7 +5,7 @@ Columns as in Table I: ``# frames`` (valid frames), then per filter ``TE`` (mean
 of mass vs truth centre), ``TE <= k`` (TE until the first failure, mean +- std) and ``SR`` (%), with
 the library's definitions (:mod:`jwnn.metrics`: a failure is CE > k = (w0 + h0) / 4 + R). Each phase
 of the dough clip is tracked as its own clip from its first true box, like the paper's five
-sub-task videos. Every filter runs with the tracker's default settings (``TrackerConfig(filter=f)``).
+sub-task videos. Every filter runs in the papers' tracker (``TrackerConfig.paper(filter=f)``).
 
 Outputs under ``--out`` (default ``runs/table1``):
 
@@ -147,7 +147,7 @@ def run_task(task: dict, filt: str, out: str) -> dict:
     t0 = time.time()
     try:
         clip = load_task_clip(task)
-        cfg = TrackerConfig(filter=filt)
+        cfg = TrackerConfig.paper(filter=filt)
         rec["config"] = cfg.to_dict()
         res = track(clip, cfg, progress=False, keep_images=False)
         rec["metrics"], rec["series"] = measure(res, clip)

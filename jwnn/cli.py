@@ -36,6 +36,9 @@ def parse_settings(items) -> dict:
 
 
 def make_config(args, **extra):
+    """The tracker config of ``--preset`` (default or paper) with ``--filter`` and ``--set`` applied.
+
+    A new ``filter`` without ``filter_params`` starts from that filter's own defaults."""
     from jwnn.track import TrackerConfig
 
     settings = parse_settings(getattr(args, "set", None))
@@ -43,7 +46,10 @@ def make_config(args, **extra):
     if getattr(args, "filter", None):
         settings["filter"] = args.filter
     try:
-        return TrackerConfig.from_dict(settings)
+        base = TrackerConfig.paper() if getattr(args, "preset", None) == "paper" else TrackerConfig()
+        if "filter" in settings and "filter_params" not in settings and settings["filter"] != base.filter:
+            settings["filter_params"] = {}
+        return TrackerConfig.from_dict({**base.to_dict(), **settings})
     except (TypeError, ValueError) as e:
         raise SystemExit(f"jwnn: bad tracker setting: {e}") from None
 
@@ -149,7 +155,10 @@ def cmd_track(args) -> int:
     return 0
 
 
-def _common(p):
+def _common(p, preset: str = "default"):
+    p.add_argument("--preset", choices=("default", "paper"), default=preset,
+                   help=f"tracker preset: default (two-class memory, several codes, scales) or paper "
+                        f"(the pizza-making papers' tracker exactly); default {preset}")
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. n=8 radius=10 cap=8")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")

@@ -22,11 +22,12 @@ from pathlib import Path
 
 
 def _config(items):
-    """``--config``: one JSON object, a .json file, or key=value pairs (values parsed as JSON)."""
+    """``--config``: one JSON object, a .json file, or key=value pairs (values parsed as JSON);
+    None without items (each DRASiW tracker name then runs its own preset)."""
     from jwnn.track import TrackerConfig
 
     if not items:
-        return TrackerConfig()
+        return None
     if len(items) == 1 and items[0].lstrip().startswith("{"):
         return TrackerConfig.from_dict(json.loads(items[0]))
     if len(items) == 1 and items[0].endswith(".json") and "=" not in items[0]:
@@ -111,12 +112,14 @@ def run_eval(args) -> int:
         print("jwnn eval: --clips and --out are required (or --list)", file=sys.stderr)
         return 2
     try:
-        config = _config(args.config).replace(seed=args.seed) if args.config else _config(None).replace(seed=args.seed)
+        from jwnn.track import TrackerConfig
+
+        config = _config(args.config).replace(seed=args.seed) if args.config else None
         grid = _grid(args.grid)
         clips = resolve_clips(args.clips)
         names = [n.strip() for n in args.trackers.split(",") if n.strip()]
         specs = [registry.get(n) for n in names]
-        grid_spec = sweep.parse_grid(args.sweep, config) if args.sweep else None
+        grid_spec = sweep.parse_grid(args.sweep, config or TrackerConfig()) if args.sweep else None
     except (ValueError, TypeError, FileNotFoundError) as e:
         print(f"jwnn eval: {e}", file=sys.stderr)
         return 2
@@ -133,16 +136,17 @@ def run_eval(args) -> int:
             print(f"jwnn eval: skipping {spec.name}: {why}", file=sys.stderr)
             continue
         ran.append(spec.name)
+        preset = spec.factory(seed=args.seed).config if spec.family == "drasiw" else None  # drasiw or drasiw-paper
         if spec.jax and args.batch:
-            batch.evaluate_batch(out, clips, config, name=spec.name, grid=grid, resume=args.resume,
+            batch.evaluate_batch(out, clips, config or preset, name=spec.name, grid=grid, resume=args.resume,
                                  progress=progress, distributed=distributed)
         else:
             mine = batch.process_share(clips) if distributed else clips
-            cfg = config if spec.family == "drasiw" else None
+            cfg = (config or preset) if spec.family == "drasiw" else None
             runner.run([spec.name], mine, out, config=cfg, seed=args.seed, resume=args.resume, progress=progress)
     best = None
     if grid_spec:
-        best = sweep.run_sweep(out, clips, config, grid_spec, grid_mode=grid, criterion=args.criterion,
+        best = sweep.run_sweep(out, clips, config or TrackerConfig(), grid_spec, grid_mode=grid, criterion=args.criterion,
                                resume=args.resume, progress=progress, distributed=distributed)
         ran += list(best["settings"])
     if distributed:

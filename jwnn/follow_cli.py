@@ -112,6 +112,8 @@ def add_parser(subparsers) -> None:
                    help=f"camera window: fraction of each frame side (default {DEFAULT_CAMERA}) or W,H pixels")
     p.add_argument("--seed", type=int, default=0, help="seed of the built-in clip (CLIP = default)")
     p.add_argument("--frames", type=int, default=300, help="frames of the built-in clip (CLIP = default)")
+    p.add_argument("--preset", choices=("paper", "default"), default="paper",
+                   help="tracker preset (default paper: the follower paper's tracker; or the default tracker)")
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -52,6 +52,8 @@ def _boxes(boxes: Any, what: str) -> np.ndarray:
     return b
 
 
+SR_RADIUS = 10  # the papers' R in the SR threshold k = (w0 + h0) / 4 + R, for every tracker and setting
+
 def _per_frame(values: Any, what: str, n: int | None = None) -> np.ndarray:
     v = np.asarray(values, dtype=np.float64)
     if v.ndim != 1:

@@ -113,3 +113,79 @@ def ref_centre_of_mass(img: np.ndarray):
 
 def ref_gray(v: int) -> int:
     return v ^ (v >> 1)
+
+
+# ---------------------------------------------------------------- the default tracker's levers
+
+
+def ref_address_map(region, cells, retina_shape, radius, stride, msb=True) -> np.ndarray:
+    """``[N, side, side]``: cut the retina out of the region at every window position, address it."""
+    h, w = retina_shape[:2]
+    side = 2 * radius + 1
+    out = np.zeros((len(cells), side, side), np.int64)
+    for i in range(side):
+        for j in range(side):
+            retina = region[i * stride:i * stride + h, j * stride:j * stride + w].reshape(-1)
+            out[:, i, j] = ref_addresses(retina, cells, msb)
+    return out
+
+
+def ref_table_map(table, addr) -> np.ndarray:
+    num, side = addr.shape[0], addr.shape[1]
+    out = np.zeros((side, side), np.float64)
+    for i in range(side):
+        for j in range(side):
+            out[i, j] = sum(table[r, addr[r, i, j]] for r in range(num))
+    return out
+
+
+def ref_frequencies(addr, locations: int) -> np.ndarray:
+    """Mean one-hot of K windows' addresses ``addr [K, N]``."""
+    k, num = addr.shape
+    out = np.zeros((num, locations))
+    for w in range(k):
+        for r in range(num):
+            out[r, addr[w, r]] += 1.0 / k
+    return out
+
+
+def ref_score_table(obj, sur, vote, eps, clip, floor=0.01) -> np.ndarray:
+    out = np.zeros(obj.shape)
+    for r in range(obj.shape[0]):
+        for a in range(obj.shape[1]):
+            if vote == "ratio":
+                out[r, a] = min(max(np.log((obj[r, a] + eps) / (sur[r, a] + eps)), -clip), clip)
+            else:
+                out[r, a] = float(obj[r, a] > floor) - float(sur[r, a] > floor)
+    return out
+
+
+def ref_grey(rgb) -> float:
+    return 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
+
+
+def ref_census(region, planes: int, threshold: float) -> np.ndarray:
+    nbrs = [(0, 1), (1, 0), (1, 1), (1, -1), (0, -1), (-1, 0), (-1, -1), (-1, 1)][:planes]
+    hr, wr = region.shape[:2]
+    out = np.zeros((hr, wr, planes), np.uint8)
+    for y in range(hr):
+        for x in range(wr):
+            g = ref_grey(region[y, x])
+            for k, (dy, dx) in enumerate(nbrs):
+                yy, xx = min(max(y + dy, 0), hr - 1), min(max(x + dx, 0), wr - 1)
+                out[y, x, k] = g > ref_grey(region[yy, xx]) + threshold
+    return out
+
+
+def ref_gradient(region, orientations: int, threshold: float) -> np.ndarray:
+    hr, wr = region.shape[:2]
+    g = np.array([[ref_grey(region[y, x]) for x in range(wr)] for y in range(hr)])
+    at = lambda y, x: g[min(max(y, 0), hr - 1), min(max(x, 0), wr - 1)]
+    out = np.zeros((hr, wr, orientations), np.uint8)
+    for y in range(hr):
+        for x in range(wr):
+            gy, gx = 0.5 * (at(y + 1, x) - at(y - 1, x)), 0.5 * (at(y, x + 1) - at(y, x - 1))
+            if np.hypot(gx, gy) > threshold:
+                theta = np.arctan2(gy, gx) % np.pi
+                out[y, x, min(int(theta / np.pi * orientations), orientations - 1)] = 1
+    return out

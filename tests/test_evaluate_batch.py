@@ -16,7 +16,7 @@ from jwnn.clips import make_dough_clip
 from jwnn.evaluate import batch, runner, sweep
 from jwnn.track import TrackerConfig
 
-SMALL = TrackerConfig(radius=3, max_cells=16, n=4)
+SMALL = TrackerConfig.paper(radius=3, max_cells=16, n=4)
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -12,7 +12,7 @@ from jwnn.evaluate import adapters, batch, registry, report, runner
 from jwnn.evaluate.adapters import OpenCVAdapter, ReplayTracker
 from jwnn.track import TrackerConfig
 
-SMALL = TrackerConfig(radius=3, max_cells=16, n=4)
+SMALL = TrackerConfig.paper(radius=3, max_cells=16, n=4)
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ def square_clip(H=48, W=64, size=12, seed=0):
 @pytest.mark.parametrize("name", sorted(FILTERS))
 def test_tracker_runs_and_follows_with_every_filter(name):
     clip = square_clip()
-    cfg = TrackerConfig(**SMALL, filter=name)
+    cfg = TrackerConfig.paper(**SMALL, filter=name)
     res = track(clip, cfg, progress=False)
     o = res.outputs
     assert o.box.shape == (T, 4) and np.all(np.isfinite(o.box)) and np.all(np.isfinite(o.mi_centre))
@@ -58,12 +58,12 @@ def test_tracker_runs_and_follows_with_every_filter(name):
 def test_filter_settings_reach_the_tracker():
     clip = square_clip(seed=1)
     # Kirsch with a threshold above any contrast in the clip sees nothing but the padding: no edges
-    trk, state = start(TrackerConfig(**SMALL, filter="kirsch", filter_params=(("threshold", 500.0),)),
+    trk, state = start(TrackerConfig.paper(**SMALL, filter="kirsch", filter_params=(("threshold", 500.0),)),
                        clip.frame(0), clip.first_box)
     _, out = trk.step(state, clip.frame(1))
     assert float(np.asarray(out.retina).sum()) == 0.0
     # Gray code: the retina has 3 * ceil(log2 levels) bits per cell (retina output sums the planes)
-    trk4, s4 = start(TrackerConfig(**SMALL, filter="graycolour", filter_params={"levels": 4}), clip.frame(0),
+    trk4, s4 = start(TrackerConfig.paper(**SMALL, filter="graycolour", filter_params={"levels": 4}), clip.frame(0),
                      clip.first_box)
     _, out4 = trk4.step(s4, clip.frame(1))
     assert float(np.asarray(out4.retina).max()) <= 6
@@ -72,7 +72,7 @@ def test_filter_settings_reach_the_tracker():
 
 def test_kalman_reference_colour_is_tracker_state():
     clip = square_clip(seed=2)
-    trk, state = start(TrackerConfig(**SMALL, filter="kalman"), clip.frame(0), clip.first_box)
+    trk, state = start(TrackerConfig.paper(**SMALL, filter="kalman"), clip.frame(0), clip.first_box)
     mean0 = np.asarray(state.fstate.mean)
     np.testing.assert_allclose(mean0, [230, 162, 70], atol=8)  # the square's median colour
     for i in range(1, T):

@@ -10,7 +10,7 @@ from jwnn.clips.clip import Clip
 from jwnn.track import TrackerConfig
 from jwnn.track.follow import _events, camera_size, follow
 
-SMALL = TrackerConfig(radius=3, max_cells=16, n=4, cap=4, init_repeats=2, filter="otsu")
+SMALL = TrackerConfig.paper(radius=3, max_cells=16, n=4, cap=4, init_repeats=2, filter="otsu")
 
 
 def walker_clip(T=30, H=80, W=200, size=12, step=(0, 3), x0=40, seed=0):

@@ -44,7 +44,7 @@ def flicker_clip(T=10, H=60, W=72, size=14, seed=0):
 def run(policy, seed=0):
     """Per step: (memory before, best-window addresses, memory after) and the initial memory."""
     clip = flicker_clip(seed=seed)
-    cfg = TrackerConfig(**SMALL, policy=policy)
+    cfg = TrackerConfig.paper(**SMALL, policy=policy)
     trk, state = start(cfg, clip.frame(0), clip.first_box)
     mapping = make_mapping(trk.retina, cfg.n, cfg.seed, cfg.completion)
     init = np.asarray(state.counters)

@@ -35,7 +35,7 @@ def blob_clip(T=12, H=64, W=80, size=12, moves=None, seed=0):
 
 def test_follows_a_moving_blob_exactly():
     clip = blob_clip(T=25)
-    res = track(clip, TrackerConfig(**SMALL), progress=False)
+    res = track(clip, TrackerConfig.paper(**SMALL), progress=False)
     assert np.array_equal(res.boxes, clip.boxes)  # CE = 0 on every frame
     m = summarize(res, clip)
     assert m["ce"] == 0 and m["sr"] == 1 and m["precision20"] == 1
@@ -43,7 +43,7 @@ def test_follows_a_moving_blob_exactly():
 
 def test_step_compiles_once_over_a_clip():
     clip = blob_clip(T=15, seed=3)
-    cfg = TrackerConfig(**SMALL, seed=11)
+    cfg = TrackerConfig.paper(**SMALL, seed=11)
     trk, state = start(cfg, clip.frame(0), clip.first_box)
     for i in range(1, len(clip)):
         state, _ = trk.step(state, clip.frame(i))
@@ -54,7 +54,7 @@ def test_box_never_leaves_the_frame_and_borders_work():
     # the blob runs into the top-left corner and stays there: the window reaches past the border
     moves = np.tile([[-3, -3]], (14, 1))
     clip = blob_clip(T=15, moves=moves, seed=2)
-    res = track(clip, TrackerConfig(**SMALL), progress=False)
+    res = track(clip, TrackerConfig.paper(**SMALL), progress=False)
     b = res.boxes
     assert (b[:, 0] >= 0).all() and (b[:, 1] >= 0).all()
     assert (b[:, 0] + b[:, 2] <= 80).all() and (b[:, 1] + b[:, 3] <= 64).all()
@@ -83,7 +83,7 @@ def test_sample_region_matches_numpy():
 def test_step_equals_numpy_reference_step(seed, policy):
     """One step = filter bits -> reference response map -> first argmax -> move -> policy -> MI centre."""
     clip = blob_clip(T=3, seed=seed)
-    cfg = TrackerConfig(**{**SMALL, "policy": policy})  # one compilation per policy
+    cfg = TrackerConfig.paper(**{**SMALL, "policy": policy})  # one compilation per policy
     trk, state = start(cfg, clip.frame(0), clip.first_box)
     state1, _ = trk.step(state, clip.frame(1))
     new, out = trk.step(state1, clip.frame(2))
@@ -131,7 +131,7 @@ def test_step_equals_numpy_reference_step(seed, policy):
 
 def test_confidence_and_outputs_shapes():
     clip = blob_clip(T=4)
-    res = track(clip, TrackerConfig(**SMALL), progress=False)
+    res = track(clip, TrackerConfig.paper(**SMALL), progress=False)
     o = res.outputs
     h, w = res.retina
     assert o.box.shape == (4, 4) and o.mental.shape == (4, h, w) and o.response_map.shape == (4, 7, 7)
@@ -141,7 +141,7 @@ def test_confidence_and_outputs_shapes():
 
 
 def test_large_boxes_are_downsampled():
-    cfg = TrackerConfig(max_cells=40)
+    cfg = TrackerConfig.paper(max_cells=40)
     assert cfg.retina_for((200, 100)) == (20, 40)
     assert cfg.retina_for((30, 20)) == (20, 30)
 
@@ -157,7 +157,7 @@ def test_config_errors(kwargs, msg):
 
 def test_bad_first_box_and_frame():
     clip = blob_clip(T=2)
-    cfg = TrackerConfig(**SMALL)
+    cfg = TrackerConfig.paper(**SMALL)
     with pytest.raises(ValueError, match="outside"):
         start(cfg, clip.frame(0), (500, 10, 10, 10))
     with pytest.raises(ValueError, match="w > 0"):
@@ -169,7 +169,7 @@ def test_bad_first_box_and_frame():
 def test_batched_step_equals_single_steps():
     """vmap over two clips with one retina grid gives each clip's own result."""
     a, b = blob_clip(T=4, seed=1), blob_clip(T=4, seed=2)
-    cfg = TrackerConfig(**SMALL)
+    cfg = TrackerConfig.paper(**SMALL)
     trk = build(cfg, (12, 12))
     frames = np.stack([a.load_all(), b.load_all()])  # [2, T, H, W, 3]
     boxes = np.stack([a.boxes[0], b.boxes[0]])

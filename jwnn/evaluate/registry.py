@@ -32,17 +32,22 @@ def register(spec: TrackerSpec) -> None:
     _REGISTRY[spec.name.lower()] = spec
 
 
-def _drasiw_factory(config=None, seed: int = 0, name: str = "drasiw"):
+def _drasiw_factory(config=None, seed: int = 0, name: str = "drasiw", preset: str = "default"):
     from jwnn.track import TrackerConfig
 
     if config is None:
-        config = TrackerConfig(seed=seed)
+        config = TrackerConfig.paper(seed=seed) if preset == "paper" else TrackerConfig(seed=seed)
     elif isinstance(config, dict):
         config = TrackerConfig.from_dict(config)
     return DrasiwAdapter(config, name=name)
 
 
 register(TrackerSpec("drasiw", _drasiw_factory, lambda: None, "drasiw", jax=True))
+register(TrackerSpec(
+    "drasiw-paper",
+    lambda config=None, seed=0, name=None: _drasiw_factory(config, seed, name or "drasiw-paper", preset="paper"),
+    lambda: None, "drasiw", jax=True,
+))
 for _kind in OPENCV_TRACKERS:
     register(TrackerSpec(
         _kind,

@@ -34,7 +34,7 @@ from jwnn import metrics
 from jwnn.clips import Clip, load_clip
 from jwnn.interface import as_box
 
-SR_RADIUS = 10  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
+from jwnn.metrics import SR_RADIUS  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
 RESULTS = "results"
 
 

@@ -116,12 +116,12 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
 
     clip: any :class:`~jwnn.clips.Clip` with a valid first box (truth on later frames is only used
         for the metrics).
-    config: the tracker's settings (default :class:`TrackerConfig()`).
+    config: the tracker's settings (default :meth:`TrackerConfig.paper`: the follower paper's tracker).
     camera: camera window as a fraction (0, 1] of each frame side or ``(w, h)`` pixels (grown to hold
         the first box plus the search margin).
     eps: servo gain >= 0 (0: fixed camera).
     """
-    config = config or TrackerConfig()
+    config = config or TrackerConfig.paper()
     try:
         eps = float(eps)
     except (TypeError, ValueError):
@@ -193,7 +193,7 @@ def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px
     m = follow_metrics(pointing, offset, inside, in_window, valid, resp, secs)
     m["frames_at_border"] = int(border.sum())
     if valid.any():
-        m["tracking"] = metrics.summarize(boxes, clip.boxes, valid, radius=config.radius, mi_centres=mis,
+        m["tracking"] = metrics.summarize(boxes, clip.boxes, valid, radius=metrics.SR_RADIUS, mi_centres=mis,
                                           seconds=secs)
     return FollowResult(cam, boxes, mis, pointing, offset, inside, in_window, border, vel, resp, secs, m, config,
                         eps, tuple(size))

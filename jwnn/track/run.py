@@ -86,7 +86,7 @@ def summarize(result: TrackResult, clip: Clip) -> dict:
     """The metrics of DESIGN.md for a tracked clip (TE from the MI centre), plus fps."""
     from jwnn import metrics
 
-    out = metrics.summarize(result.boxes, clip.boxes, clip.valid, radius=result.config.radius,
+    out = metrics.summarize(result.boxes, clip.boxes, clip.valid, radius=metrics.SR_RADIUS,
                             mi_centres=result.outputs.mi_centre, seconds=result.step_seconds)
     out["te_robust"] = float(np.nanmean(np.where(
         clip.valid, metrics.point_error(result.outputs.mi_centre_robust, clip.boxes), np.nan)))

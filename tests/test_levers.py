@@ -1,0 +1,225 @@
+"""The default tracker's kernels against plain numpy references (hypothesis): the address map and
+table lookups of the two-class score, the two memories, the multi filter's codes, the probes'
+resampling of a scaled box, and the tile lattice of the scan."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from jwnn import ram
+from jwnn.encode import make_filter
+from jwnn.encode.base import Geometry
+from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
+from jwnn.encode.multi import census_bits, colour_model, gradient_bits, likelihood_bits, opponent
+from jwnn.mapping import make_mapping, make_window
+from jwnn.track import TrackerConfig, memory
+from jwnn.track.tracker import probes_for, sample_region
+from reference import (ref_address_map, ref_census, ref_frequencies, ref_gradient, ref_score_table,
+                       ref_table_map)
+
+SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: keep the suite short
+
+
+@settings(**SETTINGS)
+@given(h=st.integers(2, 6), w=st.integers(2, 6), b=st.integers(1, 3), n=st.integers(1, 8),
+       radius=st.integers(0, 3), stride=st.integers(1, 3), seed=st.integers(0, 10_000))
+def test_address_map_matches_numpy(h, w, b, n, radius, stride, seed):
+    shape = (h, w, b) if b > 1 else (h, w)
+    n = min(n, h * w * b)
+    mapping = make_mapping(shape, n, seed)
+    window = make_window(mapping, radius, stride)
+    rng = np.random.default_rng(seed)
+    region = rng.integers(0, 2, size=window.region_shape).astype(np.uint8)
+    addr = np.asarray(ram.address_map(jnp.asarray(region), window, mapping.weights))
+    cells = [[c if c < mapping.size else -1 for c in row] for row in mapping.cells.tolist()]
+    assert np.array_equal(addr, ref_address_map(region, cells, shape, radius, stride))
+    # and it is the plain gather over the index tensor, reshaped
+    plain = ram.window_addresses(jnp.asarray(region), jnp.asarray(window.index), jnp.asarray(mapping.weights))
+    side = 2 * radius + 1
+    assert np.array_equal(addr, np.asarray(plain).T.reshape(-1, side, side))
+
+
+@settings(**SETTINGS)
+@given(num=st.integers(1, 12), n=st.integers(1, 6), side=st.integers(1, 5), seed=st.integers(0, 10_000))
+def test_table_map_matches_numpy(num, n, side, seed):
+    rng = np.random.default_rng(seed)
+    table = rng.normal(size=(num, 2**n)).astype(np.float32)
+    addr = rng.integers(0, 2**n, size=(num, side, side)).astype(np.int32)
+    got = np.asarray(ram.table_map(jnp.asarray(table), jnp.asarray(addr)))
+    assert np.allclose(got, ref_table_map(table, addr), atol=1e-4)
+    # a 0/1 table of counters > b is the plain response count
+    counters = rng.integers(0, 4, size=(num, 2**n)).astype(np.uint8)
+    hits = np.asarray(ram.table_map(jnp.asarray(counters > 1).astype(jnp.int32), jnp.asarray(addr)))
+    assert np.array_equal(hits, ref_table_map((counters > 1).astype(int), addr))
+
+
+@settings(**SETTINGS)
+@given(k=st.integers(1, 9), num=st.integers(1, 10), n=st.integers(1, 5), rate=st.floats(0.01, 1.0),
+       vote=st.sampled_from(["ratio", "hit"]), seed=st.integers(0, 10_000))
+def test_two_class_memory_matches_numpy(k, num, n, rate, vote, seed):
+    rng = np.random.default_rng(seed)
+    locs = 2**n
+    obj0 = rng.integers(0, locs, size=(1, num))
+    sur0 = rng.integers(0, locs, size=(k, num))
+    mem = memory.init(jnp.asarray(obj0), jnp.asarray(sur0), locs)
+    assert np.allclose(mem.obj, ref_frequencies(obj0, locs)) and np.allclose(mem.sur, ref_frequencies(sur0, locs))
+    assert np.allclose(np.asarray(mem.sur).sum(1), 1.0, atol=1e-5)  # each RAM's row is a distribution
+    obj1, sur1 = rng.integers(0, locs, size=(1, num)), rng.integers(0, locs, size=(k, num))
+    new = memory.update(mem, jnp.asarray(obj1), jnp.asarray(sur1), rate, rate / 2)
+    ref_obj = (1 - rate) * ref_frequencies(obj0, locs) + rate * ref_frequencies(obj1, locs)
+    ref_sur = (1 - rate / 2) * ref_frequencies(sur0, locs) + rate / 2 * ref_frequencies(sur1, locs)
+    assert np.allclose(new.obj, ref_obj, atol=1e-6) and np.allclose(new.sur, ref_sur, atol=1e-6)
+    table = memory.score_table(new, vote, eps=0.01, clip=3.0)  # (the same float32 inputs: no ties at the floor)
+    assert np.allclose(table, ref_score_table(np.asarray(new.obj), np.asarray(new.sur), vote, 0.01, 3.0), atol=1e-5)
+
+
+def test_score_table_rejects_unknown_vote():
+    mem = memory.init(jnp.zeros((1, 3), jnp.int32), jnp.zeros((2, 3), jnp.int32), 4)
+    with pytest.raises(ValueError, match="vote"):
+        memory.score_table(mem, "maybe")
+
+
+def _region(seed, hr, wr):
+    # continuous values: no grey level sits exactly on a threshold or an orientation bin edge
+    return np.random.default_rng(seed).uniform(0, 255, size=(hr, wr, 3)).astype(np.float32)
+
+
+@settings(**SETTINGS)
+@given(hr=st.integers(1, 7), wr=st.integers(1, 7), planes=st.integers(1, 8), thr=st.floats(0, 40),
+       seed=st.integers(0, 10_000))
+def test_census_bits_match_numpy(hr, wr, planes, thr, seed):
+    region = _region(seed, hr, wr)
+    got = np.asarray(census_bits(jnp.asarray(region), planes, thr))
+    assert np.array_equal(got, ref_census(region.astype(np.float64), planes, thr))
+
+
+@settings(**SETTINGS)
+@given(hr=st.integers(1, 7), wr=st.integers(1, 7), k=st.integers(2, 8), thr=st.floats(0, 40),
+       seed=st.integers(0, 10_000))
+def test_gradient_bits_match_numpy(hr, wr, k, thr, seed):
+    region = _region(seed, hr, wr)
+    got = np.asarray(gradient_bits(jnp.asarray(region), k, thr))
+    assert np.array_equal(got, ref_gradient(region.astype(np.float64), k, thr))
+    assert (got.sum(-1) <= 1).all()  # one-hot or empty
+
+
+@settings(**SETTINGS)
+@given(h=st.integers(2, 6), w=st.integers(2, 6), m=st.integers(0, 3), levels=st.integers(1, 5),
+       alpha=st.floats(0.2, 1.0), seed=st.integers(0, 10_000))
+def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
+    geom = Geometry((h, w), m)
+    region = _region(seed, h + 2 * m, w + 2 * m)
+    bins = (8, 2, 2)
+    model, idx = colour_model(jnp.asarray(region), geom, alpha, bins)
+    got = np.asarray(likelihood_bits(model, idx, levels))
+    # numpy: focus box of the Gregor filter, histograms as densities, posterior, thermometer
+    fh, fw = min(h, max(1, round(alpha * h))), min(w, max(1, round(alpha * w)))
+    y0, x0 = m + (h - fh) // 2, m + (w - fw) // 2
+    b = np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(region)), bins))
+    focus = np.zeros(32)
+    every = np.zeros(32)
+    for y in range(b.shape[0]):
+        for x in range(b.shape[1]):
+            every[b[y, x]] += 1
+            if y0 <= y < y0 + fh and x0 <= x < x0 + fw:
+                focus[b[y, x]] += 1
+    pf, pr = focus / (fh * fw), (every - focus) / max(b.size - fh * fw, 1)
+    for y in range(b.shape[0]):
+        for x in range(b.shape[1]):
+            k = b[y, x]
+            post = pf[k] / (pf[k] + pr[k]) if pf[k] + pr[k] > 0 else 0.0
+            for t in range(levels):
+                assert got[y, x, t] == (post > (t + 1) / (levels + 1))
+
+
+def test_multi_filter_composes_codes_in_order():
+    geom = Geometry((4, 5), 2)
+    region = jnp.asarray(_region(3, 8, 9))
+    filt = make_filter("multi", codes="opponent+census+gradient", levels=4, census=3, orientations=4)
+    assert filt.bits_per_cell == 6 + 3 + 4
+    bits, _ = filt.apply(filt.init(region, geom), region, geom)
+    assert bits.shape == (8, 9, 13) and bits.dtype == jnp.uint8
+    from jwnn.encode.graycolour import gray_colour_bits
+
+    assert np.array_equal(bits[..., :6], gray_colour_bits(jnp.clip(opponent(region), 0, 255), 4))
+    assert np.array_equal(bits[..., 6:9], census_bits(region, 3, 4.0))
+    assert np.array_equal(bits[..., 9:], gradient_bits(region, 4, 8.0))
+
+
+def test_likelihood_model_is_filter_state_and_moves_at_its_rate():
+    geom = Geometry((4, 4), 2)
+    a, b = jnp.asarray(_region(1, 8, 8)), jnp.asarray(_region(2, 8, 8))
+    filt = make_filter("multi", codes=("likelihood",), likelihood_rate=0.25)
+    s0 = filt.init(a, geom)
+    bits, s1 = filt.apply(s0, b, geom)
+    now, idx = colour_model(b, geom, 0.5, (16, 4, 4))
+    assert np.array_equal(bits, likelihood_bits(s0, idx, 3))  # read from the model so far
+    assert np.allclose(s1.focus, 0.75 * s0.focus + 0.25 * now.focus)
+
+
+@pytest.mark.parametrize("codes, msg", [("colour+sobel", "unknown code"), ("", "at least one"),
+                                         ("census+census", "twice")])
+def test_multi_filter_errors(codes, msg):
+    with pytest.raises(ValueError, match=msg):
+        make_filter("multi", codes=codes)
+
+
+def ref_sample(frame, pos, cell, hw, shape, margin, s):
+    """Loop reference of sample_region: mean of s x s nearest-pixel reads per cell, inside-mask."""
+    out = np.zeros(shape + (3,))
+    ins = np.zeros(shape, bool)
+    H, W = frame.shape[:2]
+    for u in range(shape[0]):
+        for v in range(shape[1]):
+            acc = np.zeros(3)
+            for a in range(s):
+                for c in range(s):
+                    y = int(np.floor(pos[0] + (u - margin + (a + 0.5) / s) * cell[0]))
+                    x = int(np.floor(pos[1] + (v - margin + (c + 0.5) / s) * cell[1]))
+                    acc += frame[min(max(y, 0), H - 1), min(max(x, 0), W - 1)]
+            out[u, v] = acc / (s * s)
+            cy, cx = pos[0] + (u - margin + 0.5) * cell[0], pos[1] + (v - margin + 0.5) * cell[1]
+            ins[u, v] = 0 <= cy < hw[0] and 0 <= cx < hw[1]
+    return out, ins
+
+
+@settings(max_examples=15, deadline=None)
+@given(fy=st.floats(0.8, 1.25), fx=st.floats(0.8, 1.25), seed=st.integers(0, 10_000))
+def test_probe_resampling_of_a_scaled_box_matches_numpy(fy, fx, seed):
+    """A probe of factor (fy, fx) samples the box scaled about its centre on the same retina grid."""
+    rng = np.random.default_rng(seed)
+    frame = rng.integers(0, 255, size=(50, 60, 3)).astype(np.uint8)
+    pos, size, grid, margin = np.array([12.3, 17.8]), np.array([20.0, 26.0]), np.array([5, 6]), 2
+    size_p = size * np.array([fy, fx], np.float32)
+    pos_p = pos + (size - size_p) / 2  # what the step does for a probe
+    cell = (size_p / grid).astype(np.float32)
+    shape = (int(grid[0]) + 2 * margin, int(grid[1]) + 2 * margin)
+    region, inside = sample_region(jnp.asarray(frame), jnp.asarray(pos_p, jnp.float32), jnp.asarray(cell),
+                                   jnp.array([50.0, 60.0]), shape, margin, 2)
+    ref, ins = ref_sample(frame, pos_p.astype(np.float32), cell, (50, 60), shape, margin, 2)
+    assert np.mean(np.abs(np.asarray(region) - ref) < 1e-3) > 0.97  # float32 floor() at pixel edges
+    assert np.array_equal(np.asarray(inside), ins)
+    # the probe keeps the box centre
+    assert np.allclose(pos_p + size_p / 2, pos + size / 2)
+
+
+def test_probes_of_a_config():
+    cfg = TrackerConfig(scales=(0.95, 1.0, 1.05), aspect=0.1, coarse=3)
+    probes = probes_for(cfg)
+    assert probes[0].factor == (1.0, 1.0) and probes[0].weight == 1.0  # the plain probe first: it wins ties
+    assert [p.factor for p in probes[1:3]] == [(0.95, 0.95), (1.05, 1.05)]
+    assert probes[3].factor == pytest.approx((1.1, 1 / 1.1)) and probes[4].factor == pytest.approx((1 / 1.1, 1.1))
+    assert probes[-1].stride == 3 and probes[-1].weight == pytest.approx(1 / cfg.coarse_margin)
+    assert len(probes_for(TrackerConfig.paper())) == 1
+
+
+@pytest.mark.parametrize("kwargs, msg", [
+    (dict(memory="three"), "memory"), (dict(vote="loud"), "vote"), (dict(scales=()), "scales"),
+    (dict(scales=(1.0, 1.0)), "twice"), (dict(scales=(0.1, 1.0)), "scales"), (dict(rate=1.5), "rate"),
+    (dict(coarse=1), "coarse"), (dict(aspect=1.0), "aspect"), (dict(recover="yes"), "recover"),
+    (dict(scan_tiles=0), "scan_tiles"), (dict(eps=0.0), "eps"),
+])
+def test_lever_config_errors(kwargs, msg):
+    with pytest.raises((ValueError, TypeError), match=msg):
+        TrackerConfig(**kwargs)
