@@ -113,3 +113,133 @@ def ref_centre_of_mass(img: np.ndarray):
 
 def ref_gray(v: int) -> int:
     return v ^ (v >> 1)
+
+
+# ----------------------------------------------------------------------------- masks (DAVIS J and F)
+def ref_jaccard(a, b) -> float:
+    inter = union = 0
+    for x, y in zip(np.asarray(a, bool).reshape(-1).tolist(), np.asarray(b, bool).reshape(-1).tolist()):
+        inter += x and y
+        union += x or y
+    return 1.0 if union == 0 else inter / union
+
+
+def ref_boundary(m) -> list[tuple[int, int]]:
+    """Boundary pixels (i, j) as DAVIS defines them: the pixel differs from its east, south or
+    south-east neighbour; last row: east only; last column: south only; bottom-right: never."""
+    m = np.asarray(m, bool)
+    H, W = m.shape
+    out = []
+    for i in range(H):
+        for j in range(W):
+            if i == H - 1 and j == W - 1:
+                continue
+            if j == W - 1:
+                nbrs = [(i + 1, j)]
+            elif i == H - 1:
+                nbrs = [(i, j + 1)]
+            else:
+                nbrs = [(i, j + 1), (i + 1, j), (i + 1, j + 1)]
+            if any(m[a, b] != m[i, j] for a, b in nbrs):
+                out.append((i, j))
+    return out
+
+
+def ref_f_measure(pred, gt, bound_th: float = 0.008) -> tuple[float, float, float]:
+    """(F, precision, recall): a boundary pixel is matched when the other mask has a boundary pixel
+    at Euclidean distance <= r = ceil(bound_th * diagonal)."""
+    import math
+
+    H, W = np.asarray(gt).shape
+    r = bound_th if bound_th >= 1 else math.ceil(bound_th * math.sqrt(H * H + W * W))
+    bp, bg = ref_boundary(pred), ref_boundary(gt)
+
+    def matched(src, dst):
+        if not dst:
+            return 0
+        d = np.array(dst)
+        return sum(bool(np.any((d[:, 0] - i) ** 2 + (d[:, 1] - j) ** 2 <= r * r)) for i, j in src)
+
+    if not bp and not bg:
+        p = rc = 1.0
+    elif not bp:
+        p, rc = 1.0, 0.0
+    elif not bg:
+        p, rc = 0.0, 1.0
+    else:
+        p, rc = matched(bp, bg) / len(bp), matched(bg, bp) / len(bg)
+    f = 0.0 if p + rc == 0 else 2 * p * rc / (p + rc)
+    return f, p, rc
+
+
+def ref_decay(values) -> float:
+    """Mean of DAVIS's first quarter bin minus its last: edges round(1 + k (n-1)/4) - 1, halves up,
+    bins [edge_k, edge_{k+1}] inclusive."""
+    import math
+
+    n = len(values)
+    edges = [math.floor(1 + k * (n - 1) / 4 + 0.5) - 1 for k in range(5)]
+    first = [values[t] for t in range(edges[0], edges[1] + 1)]
+    last = [values[t] for t in range(edges[3], edges[4] + 1)]
+    return sum(first) / len(first) - sum(last) / len(last)
+
+
+def ref_box_mask(box, H: int, W: int) -> np.ndarray:
+    x, y, w, h = (float(v) for v in box)
+    out = np.zeros((H, W), bool)
+    for i in range(H):
+        for j in range(W):
+            out[i, j] = x <= j + 0.5 < x + w and y <= i + 0.5 < y + h
+    return out
+
+
+def ref_cell_mask(retina, mental, threshold: float, clean: str) -> np.ndarray:
+    h, w = retina.shape
+    on = [[retina[u, v] > 0 and mental[u, v] > threshold for v in range(w)] for u in range(h)]
+
+    def at(a, u, v, outside):
+        return a[u][v] if 0 <= u < h and 0 <= v < w else outside
+
+    def nbhd(a, u, v, outside):
+        return [at(a, u + du, v + dv, outside) for du in (-1, 0, 1) for dv in (-1, 0, 1)]
+
+    def op(a, f, outside):
+        return [[f(nbhd(a, u, v, outside)) for v in range(w)] for u in range(h)]
+
+    if clean == "majority":
+        on = op(on, lambda n: sum(n) >= 5, False)
+    elif clean == "open_close":
+        for f, outside in ((all, True), (any, False), (any, False), (all, True)):
+            on = op(on, f, outside)
+    return np.array(on, bool).reshape(h, w)
+
+
+def ref_upsample(cells, box, H: int, W: int, mode: str) -> np.ndarray:
+    """Per pixel: inside the box by its centre, then the cell under the centre (nearest) or the
+    bilinear mix of the four nearest cell centres (clamped at the edges) > 0.5."""
+    import math
+
+    a = np.asarray(cells, float)
+    h, w = a.shape
+    x, y, bw, bh = (float(v) for v in box)
+    cw, ch = bw / w, bh / h
+    out = np.zeros((H, W), bool)
+    clamp = lambda k, n: min(max(k, 0), n - 1)
+    for i in range(H):
+        for j in range(W):
+            px, py = j + 0.5, i + 0.5
+            if not (x <= px < x + bw and y <= py < y + bh):
+                continue
+            cx, cy = (px - x) / cw, (py - y) / ch
+            if mode == "nearest":
+                out[i, j] = a[clamp(math.floor(cy), h), clamp(math.floor(cx), w)] > 0.5
+            else:
+                fx, fy = cx - 0.5, cy - 0.5
+                v0, u0 = math.floor(fx), math.floor(fy)
+                tx, ty = fx - v0, fy - u0
+                val = 0.0
+                for du, wu in ((0, 1 - ty), (1, ty)):
+                    for dv, wv in ((0, 1 - tx), (1, tx)):
+                        val += wu * wv * a[clamp(u0 + du, h), clamp(v0 + dv, w)]
+                out[i, j] = val > 0.5
+    return out
