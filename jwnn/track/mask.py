@@ -1,0 +1,180 @@
+"""Object masks from the DRASiW tracker's per-step outputs.
+
+A cell of the retina at the chosen window is object when its binarised bit is on (``retina > 0``;
+for multi-bit filters the bits are summed over planes, so any plane on) and the max-normalised
+mental image there is above a threshold (the learned shape says the object is usually there); a
+3x3 step then cleans it (:func:`cell_mask`, pure and jittable, so it can sit inside the compiled
+step and batch with vmap). The cell mask becomes a frame mask on the host (:func:`upsample`): cell
+``(u, v)`` covers ``[x + v * cw, x + (v + 1) * cw) x [y + u * ch, y + (u + 1) * ch)`` of the box
+``(x, y, w, h)`` with ``cw = w / retina_w`` and ``ch = h / retina_h`` (the tracker's own sampling
+geometry), and a frame pixel takes the cell under its centre (``nearest``) or the bilinear
+interpolation of the cell values at its centre, > 0.5 (``bilinear``). Pixels outside the box are
+never object, so a full cell mask upsamples to :func:`jwnn.metrics.box_mask` of the box.
+
+:func:`result_masks` turns a whole :func:`jwnn.track.track` result (``outputs.retina``,
+``outputs.mental``, ``outputs.box`` over frames) into a lazy per-frame mask source.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jwnn.metrics import box_pixel_range
+
+__all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
+           "cell_mask", "cell_masks", "upsample", "CellMasks", "result_masks"]
+
+DEFAULT_THRESHOLD = 0.25  # normalised MI above this (with the retina bit on) is object
+CLEANS = ("none", "majority", "open_close")
+MODES = ("nearest", "bilinear")
+
+
+def threshold_of(config: Any) -> float:
+    """The mask threshold of a tracker config (``config.mask_threshold`` when it has one)."""
+    return float(getattr(config, "mask_threshold", DEFAULT_THRESHOLD))
+
+
+def _neighbours(m, fill: bool):
+    """The 9 shifted copies ``[9, h, w]`` of ``m [h, w]`` over its 3x3 neighbourhood (outside = fill)."""
+    h, w = m.shape
+    p = jnp.pad(m, 1, constant_values=fill)
+    return jnp.stack([p[dy : dy + h, dx : dx + w] for dy in range(3) for dx in range(3)])
+
+
+def majority3x3(m) -> jax.Array:
+    """A cell is on when at least 5 of the 9 cells of its 3x3 neighbourhood are (outside counts off)."""
+    return _neighbours(jnp.asarray(m, bool), False).sum(axis=0) >= 5
+
+
+def open_close(m) -> jax.Array:
+    """3x3 opening (drops specks) then closing (fills pin holes); the retina border neither erodes
+    nor dilates."""
+    m = jnp.asarray(m, bool)
+    erode = lambda a: _neighbours(a, True).all(axis=0)
+    dilate = lambda a: _neighbours(a, False).any(axis=0)
+    return erode(dilate(dilate(erode(m))))
+
+
+def cell_mask(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> jax.Array:
+    """Object mask in retina cells ``bool [h, w]``: ``retina > 0`` and ``mental > threshold``, cleaned.
+
+    Args:
+      retina: ``[h, w]`` the binarised retina at the chosen window, bits summed over planes.
+      mental: ``[h, w]`` the max-normalised mental image (in [0, 1]).
+      threshold: traced, so a sweep over it shares one compilation.
+      clean: ``"majority"`` (3x3 majority vote), ``"open_close"`` (3x3 opening then closing) or
+        ``"none"``; static.
+    """
+    r, mi = jnp.asarray(retina), jnp.asarray(mental)
+    if r.ndim != 2 or r.shape != mi.shape:
+        raise ValueError(f"retina {r.shape} and mental {mi.shape} must be the same [h, w]")
+    if clean not in CLEANS:
+        raise ValueError(f"clean must be one of {CLEANS}; got {clean!r}")
+    on = (r > 0) & (mi > threshold)
+    if clean == "majority":
+        return majority3x3(on)
+    if clean == "open_close":
+        return open_close(on)
+    return on
+
+
+_cell_masks = jax.jit(jax.vmap(cell_mask, in_axes=(0, 0, None, None)), static_argnums=3)
+
+
+def cell_masks(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> np.ndarray:
+    """:func:`cell_mask` over frames: ``retina, mental [T, h, w] -> bool [T, h, w]`` (numpy)."""
+    r, mi = np.asarray(retina, np.float32), np.asarray(mental, np.float32)
+    if r.ndim != 3 or r.shape != mi.shape:
+        raise ValueError(f"retina {r.shape} and mental {mi.shape} must be the same [T, h, w]")
+    if r.shape[0] == 0:
+        return np.zeros(r.shape, bool)
+    return np.asarray(_cell_masks(r, mi, jnp.float32(threshold), clean))
+
+
+def _axis(lo: int, hi: int, start: float, cell: float, n: int, mode: str):
+    """Cell coordinates of the pixel centres ``lo .. hi-1`` on one axis (cells ``0 .. n-1``)."""
+    c = (np.arange(lo, hi) + 0.5 - start) / cell  # position in cells
+    if mode == "nearest":
+        return np.clip(np.floor(c).astype(np.int64), 0, n - 1)
+    f = c - 0.5  # relative to cell centres
+    i0 = np.floor(f).astype(np.int64)
+    t = f - i0
+    return np.clip(i0, 0, n - 1), np.clip(i0 + 1, 0, n - 1), t
+
+
+def upsample(cells: Any, box: Any, frame_shape: Sequence[int], mode: str = "nearest") -> np.ndarray:
+    """A cell mask (or cell values in [0, 1]) ``[h, w]`` over ``box (x, y, w, h)`` as a frame mask
+    ``bool [H, W]`` (``frame_shape = (H, W, ...)``); see the module doc for the geometry."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
+    a = np.asarray(cells, np.float32)
+    if a.ndim != 2 or a.size == 0:
+        raise ValueError(f"cells must be a non-empty [h, w] mask; got shape {a.shape}")
+    H, W = int(frame_shape[0]), int(frame_shape[1])
+    out = np.zeros((H, W), bool)
+    b = np.asarray(box, np.float64).reshape(-1)
+    if b.shape != (4,):
+        raise ValueError(f"box is 4 numbers (x, y, w, h); got shape {np.shape(box)}")
+    if not (np.all(np.isfinite(b)) and b[2] > 0 and b[3] > 0):
+        return out
+    h, w = a.shape
+    (i0, i1), (j0, j1) = box_pixel_range(b, (H, W))
+    if i1 <= i0 or j1 <= j0:
+        return out
+    rows = _axis(i0, i1, b[1], b[3] / h, h, mode)
+    cols = _axis(j0, j1, b[0], b[2] / w, w, mode)
+    if mode == "nearest":
+        out[i0:i1, j0:j1] = a[np.ix_(rows, cols)] > 0.5
+        return out
+    (r0, r1, tr), (c0, c1, tc) = rows, cols
+    by_row = a[r0] * (1 - tr)[:, None] + a[r1] * tr[:, None]  # [rows, w]
+    vals = by_row[:, c0] * (1 - tc)[None, :] + by_row[:, c1] * tc[None, :]
+    out[i0:i1, j0:j1] = vals > 0.5
+    return out
+
+
+class CellMasks:
+    """Lazy frame masks from cell masks ``[T, h, w]`` and boxes ``[T, 4]``: ``[i] -> bool [H, W]``.
+
+    ``first`` (optional ``bool [H, W]``) replaces frame 0 (the tracker has no retina window there:
+    pass the given mask, or the first box filled).
+    """
+
+    def __init__(self, cells: Any, boxes: Any, frame_shape: Sequence[int], mode: str = "nearest",
+                 first: Any = None):
+        self.cells = np.asarray(cells, bool)
+        self.boxes = np.asarray(boxes, np.float64)
+        if self.cells.ndim != 3 or self.boxes.shape != (len(self.cells), 4):
+            raise ValueError(f"cell masks [T, h, w] and boxes [T, 4] must match; got {self.cells.shape} "
+                             f"and {self.boxes.shape}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
+        self.shape = (int(frame_shape[0]), int(frame_shape[1]))
+        self.mode = mode
+        self.first = None if first is None else np.asarray(first, bool)
+        if self.first is not None and self.first.shape != self.shape:
+            raise ValueError(f"first mask is {self.first.shape}; frames are {self.shape}")
+
+    def __len__(self) -> int:
+        return len(self.cells)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        i = range(len(self))[i]
+        if i == 0 and self.first is not None:
+            return self.first.copy()
+        return upsample(self.cells[i], self.boxes[i], self.shape, self.mode)
+
+
+def result_masks(result, frame_shape: Sequence[int], threshold: float | None = None,
+                 clean: str = "majority", mode: str = "nearest", first: Any = None) -> CellMasks:
+    """The object masks of a :func:`jwnn.track.track` result (tracked with ``keep_images=True``) as a
+    lazy source ``[i] -> bool [H, W]``; ``threshold`` defaults to :func:`threshold_of` its config."""
+    o = result.outputs
+    retina, mental = np.asarray(o.retina), np.asarray(o.mental)
+    if retina.ndim != 3:
+        raise ValueError("the result has no retina images (tracked with keep_images=False?)")
+    thr = threshold_of(result.config) if threshold is None else threshold
+    return CellMasks(cell_masks(retina, mental, thr, clean), o.box, frame_shape, mode, first)
