@@ -2,7 +2,7 @@
 
 - :class:`DrasiwAdapter`: the DRASiW tracker of :mod:`jwnn.track` (pure jit-compiled init/step) as an
   object; it keeps the last :class:`~jwnn.track.StepOutput` so the harness can measure TE from the
-  mental-image centre.
+  mental-image centre and J / F from its object mask (``mask_cells``).
 - :class:`OpenCVAdapter`: OpenCV's trackers. MIL ships with ``opencv-python-headless``; KCF, CSRT,
   MOSSE and MedianFlow need the contrib build (``opencv-contrib-python-headless``, which REPLACES the
   plain wheel: the ``peers`` extra), found in the main or the ``cv2.legacy`` namespace. Frames come
@@ -140,6 +140,13 @@ class DrasiwAdapter:
     @property
     def mi_centre(self) -> np.ndarray:
         return np.asarray(self.last.mi_centre, dtype=np.float64)
+
+    @property
+    def mask_cells(self) -> np.ndarray:
+        """The object mask ``bool [h, w]`` in retina cells over the last box (:mod:`jwnn.track.mask`)."""
+        from jwnn.track import mask
+
+        return mask.cell_mask_np(self.last.retina, self.last.mental, mask.threshold_of(self.config))
 
     def update(self, frame) -> np.ndarray:
         import jax

@@ -46,6 +46,7 @@ from tqdm.auto import tqdm
 
 from jwnn.clips import Clip
 from jwnn.track import TrackerConfig, build
+from jwnn.track import mask as track_mask
 
 AXIS = "clips"
 GRIDS = ("exact", "median")
@@ -75,6 +76,7 @@ class BatchClipResult(NamedTuple):
     mi_centres: np.ndarray  # [T, 2]
     seconds: float  # this clip's share of the group's step time (compilation excluded)
     group: Group
+    cells: np.ndarray | None = None  # [T, h, w] bool object masks in retina cells (jwnn.track.mask)
 
 
 def natural_retina(config: TrackerConfig, clip: Clip) -> tuple:
@@ -159,16 +161,18 @@ def _compiled(group: Group, mesh: Mesh):
 def _make_compiled(group: Group, mesh: Mesh):
     trk = build(group.config, group.retina)
     sh = NamedSharding(mesh, PartitionSpec(AXIS))
+    thr = track_mask.threshold_of(group.config)
+    cells = lambda o: track_mask.cell_mask(o.retina, o.mental, thr)
 
     def init1(frame, box, hw):
         state = trk.init(frame, box, hw)
         o = trk.output(state)
-        return state, o.box, o.mi_centre
+        return state, o.box, o.mi_centre, cells(o)
 
     def step1(state, frame, m):
         new, o = trk.step(state, frame)
         kept = jax.tree_util.tree_map(lambda a, b: jnp.where(m, a, b), new, state)
-        return kept, o.box, o.mi_centre
+        return kept, o.box, o.mi_centre, cells(o)
 
     def select1(m, a, b):
         return jax.tree_util.tree_map(lambda x, y: jnp.where(m, x, y), a, b)
@@ -280,7 +284,8 @@ def run_groups(
             continue
         H = max(clips[ci].frame_shape[0] for ci in g.clips)
         W = max(clips[ci].frame_shape[1] for ci in g.clips)
-        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan)) for ci in g.clips}
+        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan),
+                    np.zeros((lengths[ci], *g.retina), bool)) for ci in g.clips}
         live.append(dict(g=g, comp=comp, lanes=_Lanes(order, L, lengths), H=H, W=W, out=out,
                          share={ci: 0.0 for ci in g.clips}, state=None, stepped=False, reported=set()))
     if not live:
@@ -356,10 +361,11 @@ def run_groups(
                 try:
                     box = np.zeros((n, 4))
                     mi = np.zeros((n, 2))
+                    cm = np.zeros((n, *g.retina), bool)
                     if run.any():
                         t0 = time.perf_counter()
-                        state, b, m = vstep(L["state"], batch, run)
-                        b, m = np.asarray(b), np.asarray(m)
+                        state, b, m, c = vstep(L["state"], batch, run)
+                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
                         dt = time.perf_counter() - t0
                         if not L["stepped"]:  # compiled on this call: time a second (pure) call
                             L["stepped"] = True
@@ -371,7 +377,7 @@ def run_groups(
                         g.frames += int(run.sum())
                         for k in np.flatnonzero(run):
                             L["share"][lane[k][0]] += dt / run.sum()
-                        box[run], mi[run] = b[run], m[run]
+                        box[run], mi[run], cm[run] = b[run], m[run], c[run]
                         L["state"] = state
                     if new.any():
                         t0 = time.perf_counter()
@@ -379,10 +385,10 @@ def run_groups(
                                        for (ci, _), ok in zip(lane, new)]).astype(np.float32)
                         hw = np.array([clips[ci].frame_shape if ok else (L["H"], L["W"])
                                        for (ci, _), ok in zip(lane, new)], np.float32)
-                        s0, b, m = vinit(batch, b0, hw)
+                        s0, b, m, c = vinit(batch, b0, hw)
                         L["state"] = s0 if L["state"] is None else vselect(new, s0, L["state"])
-                        b, m = np.asarray(b), np.asarray(m)
-                        box[new], mi[new] = b[new], m[new]
+                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
+                        box[new], mi[new], cm[new] = b[new], m[new], c[new]
                         g.init_seconds += time.perf_counter() - t0
                 except Exception as e:  # noqa: BLE001 - the group fails, the others go on
                     g.error = f"{type(e).__name__}: {e}"
@@ -396,8 +402,10 @@ def run_groups(
                     ci, t = lane[k]
                     L["out"][ci][0][t] = box[k]
                     L["out"][ci][1][t] = mi[k]
+                    L["out"][ci][2][t] = cm[k]
                     if t == lengths[ci] - 1:
-                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g)
+                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g,
+                                            L["out"][ci][2])
                         results[(g.name, clips[ci].name)] = r
                         on_done and on_done(g, ci, r)
     finally:
@@ -423,7 +431,8 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
     """The runner's JSON record for a batched clip (metrics, timing, settings, batch layout)."""
     from jwnn.evaluate.runner import SR_RADIUS, clip_metrics
 
-    m = clip_metrics(r.boxes, clip, r.mi_centres)
+    masks = None if r.cells is None else track_mask.for_clip(r.cells, r.boxes, clip)
+    m = clip_metrics(r.boxes, clip, r.mi_centres, masks)
     per_frame = m.pop("per_frame")
     T = len(clip)
     fps = (T - 1) / r.seconds if T > 1 and r.seconds > 0 else float("nan")

@@ -2,7 +2,10 @@
 
 ``report.json``: ``{tracker: {clip: {sr, precision20, auc, te, fps, ce, frames}, ...,
 "_overall": {the same keys: means over the tracker's completed clips, clips, failed}}}``; a failed
-clip is ``{"error": "..."}``. NaN is written as null.
+clip is ``{"error": "..."}``. NaN is written as null. On clips with masks the rows also hold the DAVIS
+measures ``j_mean, j_recall, j_decay, f_mean, f_recall, f_decay`` and ``mask_source``: ``"tracker"``
+(its own object mask) or ``"box"`` (a box-only tracker, scored with its box filled as the mask);
+``_overall`` averages them over the clips with masks (``mask_clips``).
 
 Plots (matplotlib, Agg): ``plots/precision.png`` (share of frames with CE <= threshold, 0..50 px,
 mean over clips; precision@20 in the legend), ``plots/success.png`` (share of frames with IoU >
@@ -22,8 +25,11 @@ from jwnn.evaluate.runner import RESULTS, _atomic_write, _clean
 
 KEYS = ("sr", "precision20", "auc", "te", "fps")
 EXTRA = ("ce", "te_until_failure", "frames")
+SEG = metrics.SEG_KEYS  # j_mean, j_recall, j_decay, f_mean, f_recall, f_decay
 LABELS = {"sr": "SR", "precision20": "precision@20", "auc": "AUC", "te": "TE (px)", "fps": "fps",
-          "ce": "CE (px)"}
+          "ce": "CE (px)", **{k: f"{k[0].upper()} {k[2:]}" for k in SEG}}
+SEG_NOTE = ("DAVIS region similarity J and contour accuracy F over frames 1..T-1 of the clips with "
+            "masks; mask `box`: a box-only tracker, scored with its box filled as the mask.")
 
 
 def collect(out) -> dict[str, dict[str, dict]]:
@@ -60,9 +66,16 @@ def summary(records: dict[str, dict[str, dict]]) -> dict:
                 continue
             m = rec["metrics"]
             rows[clip] = {k: m.get(k) for k in KEYS + EXTRA}
+            if m.get("mask_source") is not None:
+                rows[clip].update({k: m.get(k) for k in SEG}, mask_source=m["mask_source"])
             ok.append(rows[clip])
         overall = {k: _nanmean([r[k] for r in ok]) for k in KEYS + EXTRA if k != "frames"}
         overall.update(clips=len(ok), failed=len(rows) - len(ok), frames=int(sum(r["frames"] or 0 for r in ok)))
+        seg = [r for r in ok if "mask_source" in r]
+        if seg:
+            sources = sorted({r["mask_source"] for r in seg})
+            overall.update({k: _nanmean([r[k] for r in seg]) for k in SEG})
+            overall.update(mask_clips=len(seg), mask_source=sources[0] if len(sources) == 1 else "+".join(sources))
         rows["_overall"] = overall
         out[trk] = rows
     return out
@@ -82,22 +95,33 @@ def markdown(rep: dict, title: str = "Evaluation") -> str:
     """report.md: overall table, one table per metric (clips x trackers), failures."""
     trackers = list(rep)
     clips = sorted({c for t in rep.values() for c in t if c != "_overall"})
+    seg = [t for t in trackers if rep[t]["_overall"].get("mask_clips")]
+    both = ("j_mean", "f_mean") if seg else ()
     lines = [f"# {title}", "", "## Overall (mean over completed clips)", "",
-             "| tracker | " + " | ".join(LABELS[k] for k in KEYS) + " | clips | failed |",
-             "|---|" + "---|" * (len(KEYS) + 2)]
+             "| tracker | " + " | ".join(LABELS[k] for k in KEYS + both) + " | clips | failed |",
+             "|---|" + "---|" * (len(KEYS) + len(both) + 2)]
     for t in trackers:
         o = rep[t]["_overall"]
-        lines.append(f"| {t} | " + " | ".join(_fmt(o[k], k) for k in KEYS) + f" | {o['clips']} | {o['failed']} |")
-    for k in KEYS:
+        lines.append(f"| {t} | " + " | ".join(_fmt(o.get(k), k) for k in KEYS + both)
+                     + f" | {o['clips']} | {o['failed']} |")
+    if seg:
+        lines += ["", "## Segmentation (mean over clips with masks)", "", SEG_NOTE, "",
+                  "| tracker | mask | " + " | ".join(LABELS[k] for k in SEG) + " | clips |",
+                  "|---|---|" + "---|" * (len(SEG) + 1)]
+        for t in seg:
+            o = rep[t]["_overall"]
+            lines.append(f"| {t} | {o['mask_source']} | " + " | ".join(_fmt(o[k], k) for k in SEG)
+                         + f" | {o['mask_clips']} |")
+    for k in KEYS + both:
         lines += ["", f"## {LABELS[k]}", "", "| clip | " + " | ".join(trackers) + " |",
                   "|---|" + "---|" * len(trackers)]
         for c in clips:
             cells = []
             for t in trackers:
                 r = rep[t].get(c)
-                cells.append("n/a" if r is None else ("failed" if "error" in r else _fmt(r[k], k)))
+                cells.append("n/a" if r is None else ("failed" if "error" in r else _fmt(r.get(k), k)))
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        lines.append("| **mean** | " + " | ".join(_fmt(rep[t]["_overall"][k], k) for t in trackers) + " |")
+        lines.append("| **mean** | " + " | ".join(_fmt(rep[t]["_overall"].get(k), k) for t in trackers) + " |")
     fails = [(t, c, r["error"]) for t in trackers for c, r in rep[t].items() if c != "_overall" and "error" in r]
     if fails:
         lines += ["", "## Failures", ""] + [f"- {t} / {c}: {e}" for t, c, e in fails]

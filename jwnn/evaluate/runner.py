@@ -46,6 +46,7 @@ class ClipRun(NamedTuple):
     update_seconds: np.ndarray  # [T] seconds inside update (frame 0: 0, it is the init)
     decode_seconds: np.ndarray  # [T] seconds decoding each frame
     init_seconds: float  # seconds inside init (includes any compilation)
+    masks: Any = None  # per-frame object masks (len T, [i] -> bool [H, W]) or None: box-only tracker
 
 
 # ----------------------------------------------------------------------------- metrics and files
@@ -54,9 +55,13 @@ def _finite(x):
     return x if math.isfinite(x) else None
 
 
-def clip_metrics(boxes, clip: Clip, mi_centres=None) -> dict:
+def clip_metrics(boxes, clip: Clip, mi_centres=None, masks=None) -> dict:
     """The harness metrics of ``boxes [T, 4]`` on ``clip``: sr, precision20, auc, te (MI centre when
-    given, else CE), te_until_failure, ce, frames (valid), sr_threshold (k), and per-frame ``ce`` / ``iou`` / ``te``."""
+    given, else CE), te_until_failure, ce, frames (valid), sr_threshold (k), and per-frame ``ce`` / ``iou`` / ``te``.
+
+    On a clip with masks also DAVIS J and F (``j_mean`` ... ``f_decay``, per-frame ``j`` / ``f``) of
+    ``masks`` (a per-frame mask source) or, when None, of the boxes filled as masks;
+    ``mask_source`` says which (``"tracker"`` or ``"box"``)."""
     boxes = np.asarray(boxes, dtype=np.float64)
     if boxes.shape != (len(clip), 4):
         raise ValueError(f"{clip.name}: {boxes.shape} boxes for {len(clip)} frames (expected [T, 4])")
@@ -68,6 +73,11 @@ def clip_metrics(boxes, clip: Clip, mi_centres=None) -> dict:
     per_frame = {"ce": ce, "iou": metrics.iou(boxes, clip.boxes), "te": te}
     m["per_frame"] = {k: [_finite(v) if ok else None for v, ok in zip(a, clip.valid)]
                       for k, a in per_frame.items()}
+    if clip.masks is not None and len(clip) > 1:
+        source = metrics.BoxMasks(boxes, clip.frame_shape) if masks is None else masks
+        seg = metrics.summarize_masks(source, clip.masks, per_frame=True)
+        m["per_frame"].update(j=[_finite(v) for v in seg.pop("j")], f=[_finite(v) for v in seg.pop("f")])
+        m.update(seg, mask_source="box" if masks is None else "tracker")
     return m
 
 
@@ -187,6 +197,8 @@ def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
     mis = np.empty((T, 2), np.float64) if has_mi else None
     if has_mi:
         mis[0] = tracker.mi_centre
+    has_mask = getattr(tracker, "mask_cells", None) is not None  # cells over the box just returned
+    cells = [np.asarray(tracker.mask_cells, bool)] if has_mask else None  # frame 0: for_clip replaces it
     name = getattr(tracker, "name", type(tracker).__name__)
     for i in tqdm(range(1, T), desc=f"{name} {clip.name}", unit="frame", disable=not progress, leave=False):
         t0 = time.perf_counter()
@@ -198,7 +210,14 @@ def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
         boxes[i] = np.asarray(b, dtype=np.float64).reshape(4)
         if has_mi:
             mis[i] = tracker.mi_centre
-    return ClipRun(boxes, mis, upd, dec, init_s)
+        if has_mask:
+            cells.append(np.asarray(tracker.mask_cells, bool))
+    masks = None
+    if has_mask:
+        from jwnn.track.mask import for_clip
+
+        masks = for_clip(np.stack(cells), boxes, clip)
+    return ClipRun(boxes, mis, upd, dec, init_s, masks)
 
 
 def settings_of(tracker) -> dict | None:
@@ -216,7 +235,7 @@ def settings_of(tracker) -> dict | None:
 def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False) -> dict:
     """Track, score and write one clip; returns its record."""
     run = track_clip(tracker, clip, progress=progress)
-    m = clip_metrics(run.boxes, clip, run.mi_centres)
+    m = clip_metrics(run.boxes, clip, run.mi_centres, run.masks)
     per_frame = m.pop("per_frame")
     t = timing(run)
     m["fps"] = t["fps"]

@@ -25,7 +25,7 @@ import numpy as np
 from jwnn.metrics import box_pixel_range
 
 __all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
-           "cell_mask", "cell_masks", "upsample", "CellMasks", "result_masks"]
+           "cell_mask", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks"]
 
 DEFAULT_THRESHOLD = 0.25  # normalised MI above this (with the retina bit on) is object
 CLEANS = ("none", "majority", "open_close")
@@ -81,7 +81,14 @@ def cell_mask(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str =
     return on
 
 
+_cell_mask = jax.jit(cell_mask, static_argnums=3)
 _cell_masks = jax.jit(jax.vmap(cell_mask, in_axes=(0, 0, None, None)), static_argnums=3)
+
+
+def cell_mask_np(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> np.ndarray:
+    """:func:`cell_mask` compiled, on host arrays, as numpy ``bool [h, w]`` (one frame on the host)."""
+    return np.asarray(_cell_mask(np.asarray(retina, np.float32), np.asarray(mental, np.float32),
+                                 jnp.float32(threshold), clean))
 
 
 def cell_masks(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> np.ndarray:
@@ -168,13 +175,23 @@ class CellMasks:
         return upsample(self.cells[i], self.boxes[i], self.shape, self.mode)
 
 
-def result_masks(result, frame_shape: Sequence[int], threshold: float | None = None,
-                 clean: str = "majority", mode: str = "nearest", first: Any = None) -> CellMasks:
-    """The object masks of a :func:`jwnn.track.track` result (tracked with ``keep_images=True``) as a
-    lazy source ``[i] -> bool [H, W]``; ``threshold`` defaults to :func:`threshold_of` its config."""
+def for_clip(cells: Any, boxes: Any, clip, mode: str = "nearest") -> CellMasks:
+    """:class:`CellMasks` of a track on ``clip``: frame 0 is the clip's given mask when it has masks,
+    else its first box filled (the tracker starts from it)."""
+    from jwnn.metrics import box_mask
+
+    first = clip.mask(0) if clip.masks is not None else box_mask(clip.first_box, clip.frame_shape)
+    return CellMasks(cells, boxes, clip.frame_shape, mode, first)
+
+
+def result_masks(result, clip, threshold: float | None = None, clean: str = "majority",
+                 mode: str = "nearest") -> CellMasks:
+    """The object masks of a :func:`jwnn.track.track` result on ``clip`` (tracked with
+    ``keep_images=True``) as a lazy source ``[i] -> bool [H, W]`` (:func:`for_clip`); ``threshold``
+    defaults to :func:`threshold_of` its config."""
     o = result.outputs
     retina, mental = np.asarray(o.retina), np.asarray(o.mental)
     if retina.ndim != 3:
         raise ValueError("the result has no retina images (tracked with keep_images=False?)")
     thr = threshold_of(result.config) if threshold is None else threshold
-    return CellMasks(cell_masks(retina, mental, thr, clean), o.box, frame_shape, mode, first)
+    return for_clip(cell_masks(retina, mental, thr, clean), o.box, clip, mode)
