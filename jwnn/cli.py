@@ -64,10 +64,34 @@ def _fmt(v):
     return f"{float(v):.3f}"
 
 
-def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int | None = None) -> dict:
-    """Metrics, per-frame boxes, TE plot and (optionally) the side-by-side video of a tracked clip."""
+def frame_stems(clip) -> list[str]:
+    """The file stem of every frame (``00000`` ... when the frames are not files): mask file names."""
+    paths = getattr(clip.frames, "paths", None)
+    if paths is None and isinstance(clip.frames, (list, tuple)):
+        paths = clip.frames
+    if paths is not None and len(paths) == len(clip):
+        return [Path(p).stem for p in paths]
+    return [f"{i:05d}" for i in range(len(clip))]
+
+
+def write_masks(folder: Path, masks, stems) -> Path:
+    """One PNG per frame, 0/255 (DAVIS layout: ``folder/<frame stem>.png``)."""
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, stem in enumerate(stems):
+        if not cv2.imwrite(str(folder / f"{stem}.png"), masks[i].astype(np.uint8) * 255):
+            raise OSError(f"could not write {folder / f'{stem}.png'}")
+    return folder
+
+
+def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int | None = None,
+                  masks: bool = True) -> dict:
+    """Metrics, per-frame boxes, object masks, TE plot and (optionally) the side-by-side video of a
+    tracked clip. On a clip with masks metrics.json holds the DAVIS J and F of the tracker's masks."""
     from jwnn import metrics, viz
     from jwnn.track import summarize
+    from jwnn.track.mask import result_masks, threshold_of
 
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
@@ -89,8 +113,15 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
         k = metrics.sr_threshold(clip.first_box, result.config.radius)
         paths["te_plot"] = viz.plot_errors(out / "te.png", {"TE (MI centre)": te, "CE (box centre)": ce},
                                            clip.phases, title=f"DRASiW on {clip.name}", threshold=k)
+    has_images = np.ndim(result.outputs.retina) == 3  # tracked with keep_images=True
+    obj = result_masks(result, clip) if has_images else None
+    if obj is not None and clip.masks is not None and len(clip) > 1:
+        seg = metrics.summarize_masks(obj, clip.masks)
+        report["segmentation"] = {**seg, "mask_source": "tracker", "mask_threshold": threshold_of(result.config)}
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=float))
     paths["metrics"] = out / "metrics.json"
+    if masks and obj is not None:
+        paths["masks"] = write_masks(out / "masks", obj, frame_stems(clip))
     if video:
         o = result.outputs
         n = len(clip) if video_frames is None else min(video_frames, len(clip))
@@ -99,7 +130,8 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
             for i in range(n):
                 truth = clip.boxes[i] if clip.valid[i] else None
                 yield viz.panel(clip.frame(i), o.box[i], truth, o.mi_centre[i], o.retina[i], o.mental[i],
-                                o.response_map[i], caption=f"{clip.name} #{i}  r={o.response[i]:.2f}")
+                                o.response_map[i], caption=f"{clip.name} #{i}  r={o.response[i]:.2f}",
+                                mask=None if obj is None else obj[i])
 
         paths["video"] = viz.write_video(out / "track.mp4", frames(), fps=min(clip.fps, 30.0))
     return {"report": report, "paths": paths}
@@ -116,6 +148,10 @@ def _print_summary(done: dict) -> None:
         rows["overall"] = rep["overall"]
     if rows:
         print(format_table(rows))
+    if "segmentation" in rep:
+        s = rep["segmentation"]
+        print("mask (DAVIS, frames 1..T-1): " + "  ".join(
+            f"{k.replace('_', ' ')} {s[k]:.3f}" for k in ("j_mean", "j_recall", "j_decay", "f_mean", "f_recall", "f_decay")))
     for name, path in done["paths"].items():
         print(f"  {name:8s} {path}")
 
@@ -129,7 +165,7 @@ def cmd_demo(args) -> int:
     print(f"jwnn demo: built-in dough clip (seed {args.seed}, {len(clip)} frames, "
           f"{clip.frame_shape[1]}x{clip.frame_shape[0]}), filter {config.filter}")
     result = track(clip, config, progress=not args.quiet)
-    _print_summary(write_outputs(clip, result, Path(args.out), video=not args.no_video))
+    _print_summary(write_outputs(clip, result, Path(args.out), video=not args.no_video, masks=not args.no_masks))
     return 0
 
 
@@ -145,7 +181,7 @@ def cmd_track(args) -> int:
     config = make_config(args)
     out = Path(args.out) if args.out else Path("runs") / clip.name
     result = track(clip, config, progress=not args.quiet)
-    _print_summary(write_outputs(clip, result, out, video=not args.no_video))
+    _print_summary(write_outputs(clip, result, out, video=not args.no_video, masks=not args.no_masks))
     return 0
 
 
@@ -153,6 +189,7 @@ def _common(p):
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. n=8 radius=10 cap=8")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
+    p.add_argument("--no-masks", action="store_true", help="skip writing masks/<frame>.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

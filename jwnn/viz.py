@@ -36,9 +36,23 @@ def _label(img, text):
     cv2.putText(img, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
 
 
-def panel(frame, box, truth, mi_centre, retina, mental, response_map, caption: str = "") -> np.ndarray:
-    """One video frame: the frame (box red, truth green, MI centre yellow) | retina | MI | response."""
-    view = frame.copy()
+def overlay(img: np.ndarray, mask, colour=BLUE, alpha: float = 0.45) -> np.ndarray:
+    """``img`` with the pixels of ``mask [H, W]`` blended towards ``colour`` (translucent)."""
+    out = img.copy()
+    if mask is None:
+        return out
+    m = np.asarray(mask, bool)
+    if m.shape != img.shape[:2]:
+        raise ValueError(f"mask {m.shape} does not match the frame {img.shape[:2]}")
+    out[m] = ((1 - alpha) * out[m] + alpha * np.asarray(colour, np.float32)).astype(np.uint8)
+    return out
+
+
+def panel(frame, box, truth, mi_centre, retina, mental, response_map, caption: str = "",
+          mask=None) -> np.ndarray:
+    """One video frame: the frame (object mask translucent blue, box red, truth green, MI centre
+    yellow) | retina | MI | response."""
+    view = overlay(frame, mask)
     _rect(view, truth, GREEN)
     _rect(view, box, RED)
     _cross(view, mi_centre, YELLOW)
