@@ -311,3 +311,19 @@ def test_cell_masks_source_and_first_frame():
     assert not src[2].any()  # a lost box: no mask
     with pytest.raises(ValueError, match="match"):
         MK.CellMasks(cells, boxes[:2], (12, 12))
+
+
+def test_davis_boxes_are_the_tight_boxes_of_their_masks(shared_clips):
+    """The DAVIS clips' boxes were derived from the masks (tight box of mask > 127, 0-based,
+    w = xmax - xmin + 1): mask -> box gives them back and box -> mask -> box is exact."""
+    from jwnn.clips import list_clips, load_clip
+
+    paths = [p for p in list_clips(shared_clips) if (p / "masks").is_dir()]
+    if not paths:
+        pytest.skip("no DAVIS clips in ../shared/clips")
+    for path in paths:
+        clip = load_clip(path)
+        for i in (0, len(clip) // 2, len(clip) - 1):
+            b = M.mask_box(clip.mask(i))
+            np.testing.assert_array_equal(b, clip.boxes[i], err_msg=f"{clip.name} frame {i}")
+            np.testing.assert_array_equal(M.mask_box(M.box_mask(b, clip.frame_shape)), b)
