@@ -27,7 +27,8 @@ from jwnn.metrics import box_pixel_range
 __all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
            "cell_mask", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks"]
 
-DEFAULT_THRESHOLD = 0.25  # normalised MI above this (with the retina bit on) is object
+DEFAULT_THRESHOLD = 0.0  # normalised MI above this (with the retina bit on) is object; the best of
+# 0 / 0.1 / 0.25 / 0.5 / 0.75 on the DAVIS clips and the dough clip (experiments/segmentation.py)
 CLEANS = ("none", "majority", "open_close")
 MODES = ("nearest", "bilinear")
 
@@ -133,12 +134,13 @@ def upsample(cells: Any, box: Any, frame_shape: Sequence[int], mode: str = "near
         return out
     rows = _axis(i0, i1, b[1], b[3] / h, h, mode)
     cols = _axis(j0, j1, b[0], b[2] / w, w, mode)
-    if mode == "nearest":
-        out[i0:i1, j0:j1] = a[np.ix_(rows, cols)] > 0.5
+    if mode == "nearest":  # two 1-D gathers (rows of the small array first) beat one 2-D gather
+        out[i0:i1, j0:j1] = (a > 0.5).take(rows, axis=0).take(cols, axis=1)
         return out
     (r0, r1, tr), (c0, c1, tc) = rows, cols
-    by_row = a[r0] * (1 - tr)[:, None] + a[r1] * tr[:, None]  # [rows, w]
-    vals = by_row[:, c0] * (1 - tc)[None, :] + by_row[:, c1] * tc[None, :]
+    a, tr, tc = a.astype(np.float64), tr[:, None], tc[None, :]  # float64: the 0.5 cut as exact as can be
+    by_row = a.take(r0, axis=0) * (1 - tr) + a.take(r1, axis=0) * tr  # [rows, w]
+    vals = by_row.take(c0, axis=1) * (1 - tc) + by_row.take(c1, axis=1) * tc
     out[i0:i1, j0:j1] = vals > 0.5
     return out
 
