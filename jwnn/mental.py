@@ -47,6 +47,23 @@ def mental_image(counters, mapping: Mapping) -> jax.Array:
     return mi.reshape(mapping.shape)
 
 
+def support_image(votes, mapping: Mapping) -> jax.Array:
+    """``[h, w]`` mean vote of the tuple slots that read each retina cell (over all its bit planes).
+
+    ``votes [N]`` is one value per RAM, e.g. the score each RAM gave the chosen window: the cells
+    where RAMs vote for the object (> 0) are the target's support, the rest is background the box
+    happens to hold. Cells no slot reads get 0.
+    """
+    n = mapping.n
+    inv = jnp.asarray(inverse_cells(mapping))  # [S, D]
+    per_slot = jnp.concatenate([jnp.repeat(votes.astype(jnp.float32), n), jnp.zeros((1,), jnp.float32)])
+    read = jnp.concatenate([jnp.ones((votes.shape[0] * n,), jnp.float32), jnp.zeros((1,), jnp.float32)])
+    total, count = per_slot[inv].sum(-1).reshape(mapping.shape), read[inv].sum(-1).reshape(mapping.shape)
+    if len(mapping.shape) == 3:  # bit planes of one cell together
+        total, count = total.sum(-1), count.sum(-1)
+    return jnp.where(count > 0, total / jnp.maximum(count, 1.0), 0.0)
+
+
 def normalise(mi) -> jax.Array:
     """Scale by the maximum into [0, 1] for display (all zeros stays zeros)."""
     m = jnp.max(mi)

@@ -188,6 +188,8 @@ def ref_gradient(region, orientations: int, threshold: float) -> np.ndarray:
             if np.hypot(gx, gy) > threshold:
                 theta = np.arctan2(gy, gx) % np.pi
                 out[y, x, min(int(theta / np.pi * orientations), orientations - 1)] = 1
+    return out
+
 
 # ----------------------------------------------------------------------------- masks (DAVIS J and F)
 def ref_jaccard(a, b) -> float:

@@ -67,7 +67,7 @@ def test_drasiw_mask_on_every_path(clip, tmp_path):
     np.testing.assert_allclose(np.array(rec["per_frame"]["f"][1:], float), want["f"][1:], atol=1e-12)
     (r,) = batch.run_batch([clip], SMALL, progress=False).values()
     assert r.cells.shape == (len(clip), *res.retina)
-    np.testing.assert_array_equal(r.cells[1:], track_mask.cell_masks(res.outputs.retina, res.outputs.mental)[1:])
+    np.testing.assert_array_equal(r.cells[1:], res.outputs.mask[1:])  # the step's own mask on every path
     _, brec = batch.record_for(r.group, clip, r)
     assert brec["metrics"]["mask_source"] == "tracker"
     assert brec["metrics"]["j_mean"] == pytest.approx(want["j_mean"])

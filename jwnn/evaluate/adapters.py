@@ -144,9 +144,7 @@ class DrasiwAdapter:
     @property
     def mask_cells(self) -> np.ndarray:
         """The object mask ``bool [h, w]`` in retina cells over the last box (:mod:`jwnn.track.mask`)."""
-        from jwnn.track import mask
-
-        return mask.cell_mask_np(self.last.retina, self.last.mental, mask.threshold_of(self.config))
+        return np.asarray(self.last.mask, bool)
 
     def update(self, frame) -> np.ndarray:
         import jax

@@ -161,8 +161,7 @@ def _compiled(group: Group, mesh: Mesh):
 def _make_compiled(group: Group, mesh: Mesh):
     trk = build(group.config, group.retina)
     sh = NamedSharding(mesh, PartitionSpec(AXIS))
-    thr = track_mask.threshold_of(group.config)
-    cells = lambda o: track_mask.cell_mask(o.retina, o.mental, thr)
+    cells = lambda o: o.mask  # [h, w] the step's object mask in retina cells
 
     def init1(frame, box, hw):
         state = trk.init(frame, box, hw)

@@ -64,6 +64,11 @@ class TrackerConfig:
     recover: scan the frame for a lost target [False]: lost when the best score falls below
         ``lost_threshold`` of the reference, re-acquired when a window of the scan reaches
         ``reacquire`` of it; ``scan_tiles`` search regions a frame at window stride ``scan_stride``.
+    mask_threshold: the object mask (``StepOutput.mask``, :mod:`jwnn.track.mask`) holds the cells
+        whose RAMs' mean vote is above it (two-class memory), or, for the single memory, where
+        the retina is on and the normalised mental image is above it; then a 3x3 majority.
+    box_refit: the reported box moves this share of the way from the tracking window to the
+        bounding box of the object mask [0: the window itself]; the tracking window is not changed.
     subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
     learn_threshold: the memory learns only while the best score is at least this share of its
         running reference [0: always].
@@ -102,6 +107,8 @@ class TrackerConfig:
     coarse_margin: float = 1.1
     learn_threshold: float = 0.0
     subcell: bool = True
+    mask_threshold: float = 0.0
+    box_refit: float = 0.0
     recover: bool = False
     lost_threshold: float = 0.3
     reacquire: float = 0.6
@@ -151,7 +158,8 @@ class TrackerConfig:
             raise ValueError("TrackerConfig.coarse is a window stride >= 2 (0 turns the coarse probe off)")
         for name, lo, hi in (("rate", 0.0, 1.0), ("surround_rate", 0.0, 1.0), ("scale_rate", 0.0, 1.0),
                              ("velocity", 0.0, 1.0), ("scale_penalty", 0.0, 1.0), ("learn_threshold", 0.0, 1.0),
-                             ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0)):
+                             ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0),
+                             ("box_refit", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi):
                 raise ValueError(f"TrackerConfig.{name} must be a number in [{lo}, {hi}]; got {v!r}")
@@ -219,5 +227,6 @@ class TrackerConfig:
 PAPER = dict(n=8, radius=10, stride=1, max_cells=70, cap=8, init_repeats=8, threshold=0, filter="gregor",
              filter_params=(), policy="forget", centre="plain", ties="first", samples=2, seed=0,
              completion="wrap", counter_dtype="uint8", memory="single", distractors=0, vote="hit",
-             scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False)
+             scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False, box_refit=0.0,
+             mask_threshold=0.0)
 PRESETS = ("default", "paper")

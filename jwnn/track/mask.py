@@ -25,7 +25,7 @@ import numpy as np
 from jwnn.metrics import box_pixel_range
 
 __all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
-           "cell_mask", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks"]
+           "cell_mask", "cell_mask_of", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks"]
 
 DEFAULT_THRESHOLD = 0.0  # normalised MI above this (with the retina bit on) is object; the best of
 # 0 / 0.1 / 0.25 / 0.5 / 0.75 on the DAVIS clips and the dough clip (experiments/segmentation.py)
@@ -74,12 +74,19 @@ def cell_mask(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str =
         raise ValueError(f"retina {r.shape} and mental {mi.shape} must be the same [h, w]")
     if clean not in CLEANS:
         raise ValueError(f"clean must be one of {CLEANS}; got {clean!r}")
-    on = (r > 0) & (mi > threshold)
+    return cell_mask_of((r > 0) & (mi > threshold), clean)
+
+
+def cell_mask_of(on, clean: str = "majority") -> jax.Array:
+    """Clean a raw cell mask ``bool [h, w]`` (``clean`` as in :func:`cell_mask`); the tracker's step
+    makes ``on`` from its own rule (retina and mental image, or the two-class support)."""
+    if clean not in CLEANS:
+        raise ValueError(f"clean must be one of {CLEANS}; got {clean!r}")
     if clean == "majority":
         return majority3x3(on)
     if clean == "open_close":
         return open_close(on)
-    return on
+    return jnp.asarray(on, bool)
 
 
 _cell_mask = jax.jit(cell_mask, static_argnums=3)
@@ -192,6 +199,8 @@ def result_masks(result, clip, threshold: float | None = None, clean: str = "maj
     ``keep_images=True``) as a lazy source ``[i] -> bool [H, W]`` (:func:`for_clip`); ``threshold``
     defaults to :func:`threshold_of` its config."""
     o = result.outputs
+    if threshold is None and clean == "majority" and getattr(o, "mask", None) is not None and np.ndim(o.mask) == 3:
+        return for_clip(np.asarray(o.mask, bool), o.box, clip, mode)  # the step's own masks
     retina, mental = np.asarray(o.retina), np.asarray(o.mental)
     if retina.ndim != 3:
         raise ValueError("the result has no retina images (tracked with keep_images=False?)")

@@ -38,7 +38,7 @@ class TrackResult(NamedTuple):
         return float(len(self.step_seconds) / max(total, 1e-12))
 
 
-IMAGE_FIELDS = ("mental", "retina", "response_map")
+IMAGE_FIELDS = ("mental", "retina", "response_map", "support")
 
 
 def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:

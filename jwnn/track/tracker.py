@@ -39,6 +39,7 @@ import numpy as np
 
 from jwnn import mental, ram
 from jwnn.track import memory
+from jwnn.track.mask import cell_mask_of
 from jwnn.encode.base import Geometry
 from jwnn.interface import as_box, check_box_in_frame, check_frame
 from jwnn.mapping import make_mapping, make_window
@@ -73,6 +74,9 @@ class StepOutput(NamedTuple):
     shift: jax.Array  # [2] int32 (dy, dx) best displacement in window steps
     scale: jax.Array  # [2] float32 (sy, sx) size factor of the chosen probe (1, 1 without scales)
     learned: jax.Array  # () bool whether the memory learned on this frame
+    support: jax.Array  # [h, w] float32 mean vote of the RAMs reading each cell at the chosen window
+    #                     (two-class memory; the single memory: share of them that answer)
+    mask: jax.Array  # [h, w] bool object mask in retina cells over the box (jwnn.track.mask)
 
 
 class DRASiWTracker(NamedTuple):
@@ -168,6 +172,19 @@ def _subcell(score, by, bx):
     return jnp.stack([oy, ox])
 
 
+def _refit(box, mask, cell, weight: float):
+    """``box`` moved ``weight`` of the way to the bounding box of the ``mask`` cells (unchanged when
+    fewer than 4 cells are on); ``cell`` is (h, w) pixels per cell."""
+    rows, cols = mask.any(1), mask.any(0)
+    h, w = mask.shape
+    first = lambda a: jnp.argmax(a)
+    last = lambda a: a.shape[0] - 1 - jnp.argmax(a[::-1])
+    y0, y1, x0, x1 = first(rows), last(rows) + 1, first(cols), last(cols) + 1
+    fit = jnp.stack([box[0] + x0 * cell[1], box[1] + y0 * cell[0], (x1 - x0) * cell[1], (y1 - y0) * cell[0]])
+    ok = mask.sum() >= 4
+    return jnp.where(ok, (1.0 - weight) * box + weight * fit.astype(jnp.float32), box)
+
+
 def _weighted(score, weight: float):
     """A probe's score map with its weight (a penalty < 1 makes it lose ties and near-ties)."""
     if weight == 1.0:
@@ -229,7 +246,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         rm = ram.response_map(counters, bits, windows[stride], weights, config.threshold)
         return rm.counts, None
 
-    def describe(state, score, shift, retina_bits, factor, learned, confidence):
+    def describe(state, score, shift, retina_bits, factor, learned, confidence, votes):
         cell = state.size / grid
         mem = state.counters.obj if two_class else state.counters
         mi = mental.as_plane(mental.mental_image(mem, mapping))  # [h, w]
@@ -239,6 +256,15 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         box = jnp.stack([state.pos[1], state.pos[0], state.size[1], state.size[0]])
         best = score.max().astype(jnp.float32) / num
         plain_xy, robust_xy = to_xy(c_plain), to_xy(c_rob)
+        retina_plane = mental.as_plane(retina_bits.astype(jnp.float32))
+        support = mental.support_image(votes, mapping)  # [h, w]
+        if two_class:  # the cells whose RAMs vote for the object
+            on = support > config.mask_threshold
+        else:  # the retina bits on where the learned shape is (the papers' filters are foreground masks)
+            on = (retina_plane > 0) & (mental.normalise(mi) > config.mask_threshold)
+        mask = cell_mask_of(on)
+        if config.box_refit > 0:  # the reported box moves towards the extent of the object mask
+            box = _refit(box, mask, cell, config.box_refit)
         return StepOutput(
             box=box,
             centre=box[:2] + box[2:] / 2,
@@ -248,11 +274,20 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
             confidence=confidence,
             response_map=score.astype(jnp.float32) / num,
             mental=mental.normalise(mi),
-            retina=mental.as_plane(retina_bits.astype(jnp.float32)),
+            retina=retina_plane,
             shift=shift,
             scale=factor,
             learned=learned,
+            support=support,
+            mask=mask,
         )
+
+    def window_votes(counters, table, win):
+        """``[N]`` each RAM's vote for a window: its score (two-class) or whether it answers (single)."""
+        addr = ram.addresses(win, mapping)
+        if two_class:
+            return ram.table_values(table, addr)
+        return (ram.table_values(counters, addr) > config.threshold).astype(jnp.float32)
 
     def surroundings(addr, by, bx, score):
         """``[K, N]`` addresses of the surroundings windows: the ring and the distractor peaks."""
@@ -287,7 +322,8 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
     def output(state):
         counts = jnp.zeros((side, side), jnp.float32 if two_class else jnp.int32)
         return describe(state, counts, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
-                        jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32))
+                        jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32),
+                        jnp.zeros((num,), jnp.float32))
 
     def follow(state, frame):
         table = score_table(state.counters)
@@ -357,7 +393,8 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         new = TrackerState(counters, pos, size, state.frame_hw, fstate, state.t + 1, velocity, reference,
                            lost, jnp.zeros((), jnp.int32))
         conf_out = confidence if two_class else _confidence(score)
-        return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out)
+        votes = window_votes(state.counters, table, win)
+        return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
 
     def scan(state, frame):
         """A lost target: look at ``scan_tiles`` regions of the frame, re-acquire on a strong window."""
@@ -394,7 +431,8 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         new = state._replace(pos=pos, t=state.t + 1, velocity=jnp.zeros(2, jnp.float32), lost=~found,
                              lost_frames=state.lost_frames + 1)
         out = describe(new, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
-                       jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6))
+                       jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6),
+                       window_votes(state.counters, table, win))
         return new, out
 
     def step(state, frame):
