@@ -3,14 +3,16 @@
 - :class:`DrasiwAdapter`: the DRASiW tracker of :mod:`jwnn.track` (pure jit-compiled init/step) as an
   object; it keeps the last :class:`~jwnn.track.StepOutput` so the harness can measure TE from the
   mental-image centre.
-- :class:`OpenCVAdapter`: OpenCV's trackers. MIL ships with ``opencv-python-headless``; KCF, CSRT,
-  MOSSE and MedianFlow need the contrib build (``opencv-contrib-python-headless``, which REPLACES the
-  plain wheel: the ``peers`` extra), found in the main or the ``cv2.legacy`` namespace. Frames come
-  in RGB and are handed to OpenCV in BGR.
+- :class:`OpenCVAdapter`: OpenCV's trackers. MIL and NanoTrack (``nano``, :mod:`jwnn.baselines.nanotrack`)
+  ship with ``opencv-python-headless``; KCF, CSRT, MOSSE and MedianFlow need the contrib build
+  (``CONTRIB_INSTALL`` says how), found in the main or the ``cv2.legacy`` namespace. Frames come in
+  RGB and are handed to OpenCV in BGR. Every ``init`` first reseeds the random state OpenCV's
+  trackers draw from (:func:`seed_opencv`), so a clip's boxes do not depend on what ran before it.
 - :class:`ReplayTracker`: plays back given boxes (tests, and re-scoring stored results).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Callable, Sequence
 
 import numpy as np
@@ -25,11 +27,69 @@ OPENCV_TRACKERS: dict[str, tuple[str, ...]] = {
     "MOSSE": ("legacy.TrackerMOSSE_create", "TrackerMOSSE_create"),
     "MedianFlow": ("legacy.TrackerMedianFlow_create", "TrackerMedianFlow_create"),
 }
-CONTRIB_HINT = (
-    "needs OpenCV's contrib build: pip uninstall -y opencv-python-headless && "
-    "pip install opencv-contrib-python-headless  (the jwnn[peers] extra; it replaces the plain "
-    "wheel and provides the same cv2 module)"
+#: How the contrib trackers are installed: said the same way in README.md, pyproject.toml and
+#: ``jwnn eval --list`` (tests/test_peers.py checks it).
+CONTRIB_INSTALL = (
+    'from the jwnn checkout: pip install -e ".[peers]" (adds opencv-contrib-python-headless, the same '
+    "version as opencv-python-headless, on top of it); never uninstall either wheel afterwards: both "
+    "write the same cv2 files, so removing one breaks cv2; if cv2 still lacks the contrib trackers: "
+    "pip install --force-reinstall --no-deps opencv-contrib-python-headless==VERSION, VERSION being the "
+    "installed opencv-python-headless version"
 )
+PLAIN_WHEEL, CONTRIB_WHEEL = "opencv-python-headless", "opencv-contrib-python-headless"
+
+
+def _wheel_version(dist: str) -> str | None:
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def contrib_hint() -> str:
+    """What this environment has (the two cv2 wheels' versions) and ``CONTRIB_INSTALL``."""
+    plain, contrib = _wheel_version(PLAIN_WHEEL), _wheel_version(CONTRIB_WHEEL)
+    here = f"{PLAIN_WHEEL} {plain or 'not installed'}, {CONTRIB_WHEEL} {contrib or 'not installed'}"
+    if contrib and plain:
+        here += (f" (its cv2 files were overwritten by {PLAIN_WHEEL}: pip install --force-reinstall "
+                 f"--no-deps {CONTRIB_WHEEL}=={plain})")
+    return f"here: {here}. Install OpenCV's contrib build {CONTRIB_INSTALL}"
+
+
+def seed_opencv(seed: int = 0) -> None:
+    """Reset the random state OpenCV's trackers draw from, in this thread.
+
+    MIL draws its Haar features with the C library's ``rand()`` (OpenCV's
+    ``CvHaarEvaluator::FeatureHaar::generateRandomFeature``), which ``cv2.setRNGSeed`` does not
+    touch: so ``srand(seed)`` here (glibc treats 0 as 1, the state of a fresh process), and
+    ``cv2.setRNGSeed(seed)`` for the trackers that use ``cv::theRNG()``.
+    """
+    import cv2
+
+    cv2.setRNGSeed(int(seed))
+    srand = _libc_srand()
+    if srand is not None:
+        srand(int(seed) & 0xFFFFFFFF)
+
+
+@lru_cache(maxsize=1)
+def _libc_srand():
+    """The C library's ``srand`` that OpenCV's ``rand()`` uses, or None where it cannot be found."""
+    import ctypes
+    import sys
+
+    names = ["ucrtbase", "msvcrt"] if sys.platform == "win32" else [None]  # None: the process's own symbols
+    for name in names:
+        try:
+            lib = ctypes.CDLL(name)
+            fn = lib.srand
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [ctypes.c_uint], None
+        return fn
+    return None
 
 
 def opencv_factory(kind: str) -> Callable | None:
@@ -55,22 +115,26 @@ def opencv_missing(kind: str) -> str | None:
         return None
     if kind == "MIL":
         return "cv2 has no TrackerMIL (needs opencv-python-headless >= 4.5)"
-    return f"OpenCV tracker {kind} is not in this cv2 build; {CONTRIB_HINT}"
+    return f"OpenCV tracker {kind} is not in this cv2 build; {contrib_hint()}"
 
 
 class OpenCVAdapter:
     """An OpenCV tracker (``cv2.Tracker*``) behind ``init(frame, box)`` / ``update(frame) -> box``.
 
     When OpenCV reports a lost target the previous box is kept (and counted in ``lost``), so every
-    frame has a box. ``factory`` replaces the cv2 constructor (tests).
+    frame has a box. ``factory`` replaces the cv2 constructor (NanoTrack, tests); ``seed`` is what
+    :func:`seed_opencv` gets before each ``init``; ``settings`` are recorded as ``config``.
     """
 
-    def __init__(self, kind: str = "MIL", name: str | None = None, factory: Callable | None = None):
+    def __init__(self, kind: str = "MIL", name: str | None = None, factory: Callable | None = None,
+                 seed: int = 0, settings: dict | None = None):
         self.kind = kind
         self.name = name or kind
+        self.seed = int(seed)
         self._factory = factory or opencv_factory(kind)
         if self._factory is None:
             raise RuntimeError(f"{self.name}: {opencv_missing(kind)}")
+        self.config = {"opencv": kind, "seed": self.seed, **(settings or {})}
         self._trk = None
         self._box = None
         self.lost = 0
@@ -85,6 +149,7 @@ class OpenCVAdapter:
         frame = check_frame(frame)
         box = as_box(box)
         check_box_in_frame(box, frame.shape)
+        seed_opencv(self.seed)
         self._trk = self._factory()
         # the new API takes an int rect, the legacy one floats; ints work for both
         rect = tuple(int(round(v)) for v in box)

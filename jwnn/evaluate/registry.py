@@ -1,21 +1,25 @@
 """Tracker names the harness knows -> factories, and whether each can run here.
 
 Built in: ``drasiw`` (the DRASiW tracker; settings as a TrackerConfig or a dict), the OpenCV peers
-``MIL``, ``KCF``, ``CSRT``, ``MOSSE``, ``MedianFlow`` (available when this cv2 build has them) and,
-when :mod:`jwnn.baselines.hiob` imports, its presets ``hiob``, ``hiob-none``, ... (available when the
-VGG16 weights are installed). Names are matched case-insensitively.
+``MIL``, ``KCF``, ``CSRT``, ``MOSSE``, ``MedianFlow`` (available when this cv2 build has them),
+``nano`` (NanoTrack through ``cv2.TrackerNano``; settings ``model_dir`` / ``backbone`` / ``neckhead``,
+available when its two ONNX files are found with the right sha256: :mod:`jwnn.baselines.nanotrack`)
+and, when :mod:`jwnn.baselines.hiob` imports, its presets ``hiob``, ``hiob-none``, ... (available
+when the VGG16 weights are installed). Names are matched case-insensitively.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
+from jwnn.baselines import nanotrack
 from jwnn.evaluate.adapters import OPENCV_TRACKERS, DrasiwAdapter, OpenCVAdapter, opencv_missing
 
 
 @dataclass(frozen=True)
 class TrackerSpec:
-    """``factory(config, seed) -> tracker``; ``missing() -> None`` when it can run, else the reason."""
+    """``factory(config, seed) -> tracker``; ``missing(config=None) -> None`` when it can run (with
+    these settings), else the reason."""
 
     name: str
     factory: Callable[..., Any]
@@ -42,20 +46,33 @@ def _drasiw_factory(config=None, seed: int = 0, name: str = "drasiw"):
     return DrasiwAdapter(config, name=name)
 
 
-register(TrackerSpec("drasiw", _drasiw_factory, lambda: None, "drasiw", jax=True))
+def _nano_settings(config) -> dict:
+    """NanoTrack's settings from the harness's ``config``: a mapping; anything else (the DRASiW
+    TrackerConfig the harness hands every tracker of a run) is not for it."""
+    return dict(config) if isinstance(config, Mapping) else {}
+
+
+def _nano_factory(config=None, seed: int = 0, name: str = "nano"):
+    settings = _nano_settings(config)
+    return OpenCVAdapter("nano", name=name, seed=seed, factory=lambda: nanotrack.create(settings),
+                         settings=nanotrack.describe_settings(settings))
+
+
+register(TrackerSpec("drasiw", _drasiw_factory, lambda config=None: None, "drasiw", jax=True))
 for _kind in OPENCV_TRACKERS:
     register(TrackerSpec(
         _kind,
-        (lambda k: lambda config=None, seed=0, name=None: OpenCVAdapter(k, name=name or k))(_kind),
-        (lambda k: lambda: opencv_missing(k))(_kind),
+        (lambda k: lambda config=None, seed=0, name=None: OpenCVAdapter(k, name=name or k, seed=seed))(_kind),
+        (lambda k: lambda config=None: opencv_missing(k))(_kind),
         "opencv",
     ))
+register(TrackerSpec("nano", _nano_factory, lambda config=None: nanotrack.missing(_nano_settings(config)), "opencv"))
 
 HIOB_IMPORT_ERROR: str | None = None
 try:  # the HIOB-style baseline is optional (another module; its weights are an extra)
     from jwnn.baselines import hiob as _hiob
 
-    def _hiob_missing() -> str | None:
+    def _hiob_missing(config=None) -> str | None:
         if _hiob.weights_available():
             return None
         from jwnn.baselines.hiob.weights import INSTALL_HINT
@@ -106,18 +123,26 @@ def available() -> list[str]:
 def make(name: str, config=None, seed: int = 0):
     """A fresh tracker object (``init`` / ``update``) for ``name``; RuntimeError when it can't run."""
     spec = get(name)
-    why = spec.missing()
+    why = spec.missing(config)
     if why is not None:
         raise RuntimeError(f"tracker {spec.name} is not available: {why}")
     return spec.factory(config=config, seed=seed, name=spec.name)
 
 
 def describe() -> str:
-    """A table of names, families and availability (for ``jwnn eval --list``)."""
-    lines = []
+    """A table of names, families and availability (for ``jwnn eval --list``); the contrib install
+    instructions, when some tracker needs them, once below the table."""
+    from jwnn.evaluate.adapters import contrib_hint
+
+    hint = contrib_hint()
+    lines, need_contrib = [], False
     for n, why in availability().items():
         fam = _REGISTRY[n.lower()].family
+        if why is not None and hint in why:
+            why, need_contrib = why.replace(hint, "see the contrib build below"), True
         lines.append(f"{n:12s} {fam:7s} {'available' if why is None else 'missing: ' + why}")
     if HIOB_IMPORT_ERROR:
         lines.append(f"{'hiob*':12s} {'hiob':7s} missing: {HIOB_IMPORT_ERROR}")
+    if need_contrib:
+        lines.append(f"\ncontrib build: {hint}")
     return "\n".join(lines)
