@@ -1,9 +1,10 @@
 """Issue 6's comparison: DRASiW (default and the best sweep setting) vs the HIOB-style CNN tracker
-(HGC and LCC) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
+(HGC and LCC) vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on
+the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 30] [--only clipA,clipB]
                                   [--out experiments/out/compare]
-                                  [--trackers drasiw,drasiw-best,hiob-hgc,hiob-lcc,MIL,KCF,CSRT]
+                                  [--trackers drasiw,drasiw-best,hiob-hgc,hiob-lcc,nano,MIL,KCF,CSRT]
 
 ``--frames N`` cuts every clip to its first N frames for EVERY tracker (the HIOB-style tracker runs
 at about 1 frame/s at s = 368 on a 2-core CPU, so all 2056 frames would take hours); 0 = whole clips.
@@ -21,7 +22,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-DEFAULT_TRACKERS = "drasiw,drasiw-best,hiob-hgc,hiob-lcc,MIL,KCF,CSRT"
+DEFAULT_TRACKERS = "drasiw,drasiw-best,hiob-hgc,hiob-lcc,nano,MIL,KCF,CSRT"
 
 
 def best_setting(path: Path):

@@ -1,4 +1,4 @@
-"""Issue 4's closing table: DRASiW (default and best sweep setting), MIL, KCF, CSRT on every clip.
+"""Issue 4's closing table: DRASiW (default and best sweep setting), NanoTrack, MIL, KCF, CSRT on every clip.
 
     python experiments/evaluate_all.py [--clips ../shared/clips] [--out experiments/out/evaluate_all]
 
@@ -9,7 +9,8 @@ Phases (each resumable; the report is rewritten after each):
 2. the sweep (``SWEEP``) in one batched run on the same common grid; best setting by mean AUC.
 3. ``drasiw``: the default config one clip at a time, each on its own grid (the reference).
 5. ``drasiw-best``: the best sweep setting one clip at a time on its own grid.
-6. MIL, KCF, CSRT (KCF / CSRT need opencv-contrib-python-headless; skipped with the reason if absent).
+6. nano (NanoTrack; needs its ONNX models), MIL, KCF, CSRT (KCF / CSRT need OpenCV's contrib build);
+   each is skipped with the reason when it cannot run here (``jwnn eval --list``).
 4. (last) ``drasiw-batch-exact``: the default config batched with clips grouped by their own grid.
 
 Prints the markdown table (precision@20, AUC, SR, TE, fps; means over clips) and writes
@@ -28,6 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 SWEEP = ["n=6,8", "filter=gregor,graycolour,kirsch", "policy=forget,reset"]
+PEERS = ("nano", "MIL", "KCF", "CSRT")
 
 
 def main():
@@ -85,7 +87,7 @@ def main():
                                                      clips, out, progress=progress))
         if "2" not in skip:
             names.append(res["overall"])  # the best setting on the common grid, as swept
-    for n in ("MIL", "KCF", "CSRT"):
+    for n in PEERS:
         why = registry.get(n).missing()
         if why:
             print(f"skipping {n}: {why}", file=sys.stderr)
