@@ -127,6 +127,10 @@ def test_contrib_install_is_said_the_same_way_everywhere(monkeypatch):
     assert "KCF opencv missing: OpenCV tracker KCF is not in this cv2 build; see the contrib build below" in listing
     assert said in listing and listing.count(said) == 1
     assert said in _words(adapters.opencv_missing("CSRT"))
+    versions = {adapters.PLAIN_WHEEL: "5.1.0.95", adapters.CONTRIB_WHEEL: "5.0.0.93"}
+    monkeypatch.setattr(adapters, "_wheel_version", versions.get)  # both installed, contrib overwritten
+    assert ("restore them: pip install --force-reinstall --no-deps opencv-contrib-python-headless==5.1.0.95"
+            in adapters.opencv_missing("KCF"))
 
 
 def test_contrib_wheel_installed_means_contrib_trackers():

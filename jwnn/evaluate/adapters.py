@@ -53,8 +53,8 @@ def contrib_hint() -> str:
     plain, contrib = _wheel_version(PLAIN_WHEEL), _wheel_version(CONTRIB_WHEEL)
     here = f"{PLAIN_WHEEL} {plain or 'not installed'}, {CONTRIB_WHEEL} {contrib or 'not installed'}"
     if contrib and plain:
-        here += (f" (its cv2 files were overwritten by {PLAIN_WHEEL}: pip install --force-reinstall "
-                 f"--no-deps {CONTRIB_WHEEL}=={plain})")
+        here += (f" (the contrib wheel's cv2 files were overwritten by the plain wheel's; restore them: "
+                 f"pip install --force-reinstall --no-deps {CONTRIB_WHEEL}=={plain})")
     return f"here: {here}. Install OpenCV's contrib build {CONTRIB_INSTALL}"
 
 
