@@ -1,14 +1,75 @@
-"""The ``jwnn`` command line: ``demo``, ``track``, ``eval`` and ``follow``."""
+"""The ``jwnn`` command line: ``demo``, ``track``, ``eval`` and ``follow``.
+
+Every sub-command runs under one handler (:func:`run`): a user error (:class:`jwnn.errors.JwnnError`,
+or a bad argument) prints one line ``jwnn <subcommand>: <what is wrong and what to do>`` on stderr and
+exits 2; jwnn's warnings print as one line each; anything else is a bug and keeps its traceback
+(exit 1).
+"""
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from jwnn import atomic
+from jwnn.errors import ClipError, FrameError, JwnnError, JwnnWarning, NeedsBoxError, SettingsError
+
 METRIC_KEYS = ("frames", "sr", "precision20", "auc", "te", "te_until_failure", "ce")
+TRACK_OUTPUTS = ("boxes.txt", "metrics.json", "te.png", "track.mp4")  # what a rerun may leave stale
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``jwnn <subcommand>: <message> (see --help)``, exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def progress_wanted(args) -> bool:
+    """Progress bars: ``--progress`` forces them, ``--quiet`` drops them, else only on a terminal."""
+    if getattr(args, "progress", False):
+        return True
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+def remove_stale(out: Path, names, written) -> None:
+    """Remove the outputs ``names`` in ``out`` that this run did not write (and killed runs' temp files)."""
+    keep = {Path(p).name for p in written}
+    for n in names:
+        if n not in keep and (out / n).is_file():
+            (out / n).unlink()
+    for p in out.glob(".*"):
+        if p.is_file() and atomic.is_temporary(p):
+            p.unlink(missing_ok=True)
+
+
+def dough_clip(args):
+    """The built-in clip for ``--seed`` / ``--frames`` (a bad ``--frames`` is a user error)."""
+    from jwnn.clips.synthetic import make_dough_clip
+
+    try:
+        return make_dough_clip(seed=args.seed, n_frames=args.frames)
+    except ClipError as e:
+        raise SettingsError(f"--frames {args.frames}: {e}") from None
+
+
+def load_user_clip(args):
+    """``args.clip`` (folder or video) with ``args.box``; the hint names ``--box`` when one is needed."""
+    from jwnn.clips import load_clip
+
+    try:
+        clip = load_clip(args.clip, box=args.box)
+    except NeedsBoxError as e:
+        raise NeedsBoxError(f"{e}; give the first box with --box x,y,w,h") from None
+    except OSError as e:
+        raise ClipError(f"cannot read {args.clip}: {e}") from None
+    clip.skip_bad_frames = bool(getattr(args, "skip_bad_frames", False))
+    return clip
 
 
 def parse_box(text: str) -> tuple:
@@ -26,7 +87,7 @@ def parse_settings(items) -> dict:
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise SystemExit(f"jwnn: a setting is key=value; got {item!r}")
+            raise SettingsError(f"--set: a setting is key=value; got {item!r}")
         k, v = item.split("=", 1)
         try:
             out[k] = json.loads(v)
@@ -45,7 +106,7 @@ def make_config(args, **extra):
     try:
         return TrackerConfig.from_dict(settings)
     except (TypeError, ValueError) as e:
-        raise SystemExit(f"jwnn: bad tracker setting: {e}") from None
+        raise SettingsError(f"bad tracker setting: {e}") from None
 
 
 def format_table(rows: dict, keys=METRIC_KEYS) -> str:
@@ -64,20 +125,42 @@ def _fmt(v):
     return f"{float(v):.3f}"
 
 
+def write_table(path: Path, rows, fmt: str) -> Path:
+    """``np.savetxt`` (comma-separated) written atomically."""
+    buf = io.StringIO()
+    np.savetxt(buf, rows, fmt=fmt, delimiter=",")
+    return atomic.write_text(path, buf.getvalue())
+
+
+def frame_report(clip) -> dict:
+    """What the outputs say about the clip's frames: those without truth, those skipped as bad."""
+    return {"frames_without_truth": int((~np.asarray(clip.valid)).sum()),
+            "skipped_frames": [{"frame": i, "error": why} for i, why in clip.skipped_frames.items()]}
+
+
 def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int | None = None) -> dict:
-    """Metrics, per-frame boxes, TE plot and (optionally) the side-by-side video of a tracked clip."""
+    """Metrics, per-frame boxes, TE plot and (optionally) the side-by-side video of a tracked clip.
+
+    Every file is written atomically; outputs of an earlier run into ``out`` that this one does not
+    write (``track.mp4`` with ``video=False``, ``te.png`` without truth) are removed. A track that
+    ended at a bad frame (``result.failure``) writes the frames before it and records the failure.
+    """
     from jwnn import metrics, viz
     from jwnn.track import summarize
 
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
     boxes = result.boxes
-    np.savetxt(out / "boxes.txt", boxes, fmt="%.2f", delimiter=",")
-    paths["boxes"] = out / "boxes.txt"
+    full = clip
+    if result.frames < len(clip):
+        clip = clip.subclip(0, result.frames, name=clip.name)
+    paths["boxes"] = write_table(out / "boxes.txt", boxes, "%.2f")
     has_truth = bool(np.asarray(clip.valid)[1:].any()) if len(clip) > 1 else False
     report = {"clip": clip.name, "frames": len(clip), "retina": list(result.retina),
               "config": result.config.to_dict(), "compile_seconds": result.compile_seconds,
-              "fps": result.fps, "end_to_end_fps": result.end_to_end_fps}
+              "fps": result.fps, "end_to_end_fps": result.end_to_end_fps, **frame_report(full)}
+    if result.failure is not None:
+        report["failure"] = dict(result.failure, clip_frames=len(full))
     if has_truth:
         report["overall"] = summarize(result, clip)
         if clip.phases:
@@ -89,8 +172,7 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
         k = metrics.sr_threshold(clip.first_box, result.config.radius)
         paths["te_plot"] = viz.plot_errors(out / "te.png", {"TE (MI centre)": te, "CE (box centre)": ce},
                                            clip.phases, title=f"DRASiW on {clip.name}", threshold=k)
-    (out / "metrics.json").write_text(json.dumps(report, indent=2, default=float))
-    paths["metrics"] = out / "metrics.json"
+    paths["metrics"] = atomic.write_text(out / "metrics.json", json.dumps(report, indent=2, default=float))
     if video:
         o = result.outputs
         n = len(clip) if video_frames is None else min(video_frames, len(clip))
@@ -102,6 +184,7 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
                                 o.response_map[i], caption=f"{clip.name} #{i}  r={o.response[i]:.2f}")
 
         paths["video"] = viz.write_video(out / "track.mp4", frames(), fps=min(clip.fps, 30.0))
+    remove_stale(out, TRACK_OUTPUTS, paths.values())
     return {"report": report, "paths": paths}
 
 
@@ -118,46 +201,59 @@ def _print_summary(done: dict) -> None:
         print(format_table(rows))
     for name, path in done["paths"].items():
         print(f"  {name:8s} {path}")
+    skipped = rep["skipped_frames"]
+    if skipped:
+        print(f"  skipped {len(skipped)} bad frames: {', '.join(str(s['frame']) for s in skipped[:10])}"
+              f"{' ...' if len(skipped) > 10 else ''} (replaced by the frame before; see metrics.json)")
+
+
+def _track_and_write(clip, config, args, out: Path) -> int:
+    from jwnn.track import track
+
+    result = track(clip, config, progress=progress_wanted(args))
+    _print_summary(write_outputs(clip, result, out, video=not args.no_video))
+    if result.failure is not None:
+        sys.stdout.flush()
+        raise FrameError(f"{result.failure['error']}; wrote the {result.frames} frames before it to {out} "
+                         "(--skip-bad-frames skips bad frames)", frame=result.failure["frame"])
+    return 0
 
 
 def cmd_demo(args) -> int:
-    from jwnn.clips.synthetic import make_dough_clip
-    from jwnn.track import track
-
-    clip = make_dough_clip(seed=args.seed, n_frames=args.frames)
+    clip = dough_clip(args)
     config = make_config(args)
     print(f"jwnn demo: built-in dough clip (seed {args.seed}, {len(clip)} frames, "
           f"{clip.frame_shape[1]}x{clip.frame_shape[0]}), filter {config.filter}")
-    result = track(clip, config, progress=not args.quiet)
-    _print_summary(write_outputs(clip, result, Path(args.out), video=not args.no_video))
-    return 0
+    return _track_and_write(clip, config, args, Path(args.out))
 
 
 def cmd_track(args) -> int:
-    from jwnn.clips import load_clip
-    from jwnn.clips.clip import ClipError
-    from jwnn.track import track
-
-    try:
-        clip = load_clip(args.clip, box=args.box)
-    except (ClipError, FileNotFoundError) as e:
-        raise SystemExit(f"jwnn track: {e}") from None
+    clip = load_user_clip(args)
     config = make_config(args)
-    out = Path(args.out) if args.out else Path("runs") / clip.name
-    result = track(clip, config, progress=not args.quiet)
-    _print_summary(write_outputs(clip, result, out, video=not args.no_video))
-    return 0
+    return _track_and_write(clip, config, args, Path(args.out) if args.out else Path("runs") / clip.name)
+
+
+def add_progress(p) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--progress", action="store_true",
+                   help="progress bars even when stderr is not a terminal (default: only on a terminal)")
+
+
+def add_skip_bad_frames(p) -> None:
+    p.add_argument("--skip-bad-frames", action="store_true",
+                   help="replace a frame that cannot be read (empty, truncated, corrupt) by the one before "
+                        "and count it, instead of stopping there")
 
 
 def _common(p):
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. n=8 radius=10 cap=8")
-    p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-video", action="store_true", help="skip the side-by-side video (removes an old one)")
+    add_progress(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jwnn", description="Tracking deformable objects with weightless neural networks.")
+    parser = Parser(prog="jwnn", description="Tracking deformable objects with weightless neural networks.")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="track the built-in dough clip and write a video, a TE plot and metrics")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
@@ -169,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("clip", help="clip folder or video file")
     p.add_argument("--box", type=parse_box, help="first box x,y,w,h (needed without ground truth)")
     p.add_argument("--out", help="output folder (default runs/<clip>)")
+    add_skip_bad_frames(p)
     _common(p)
     p.set_defaults(func=cmd_track)
 
@@ -180,10 +277,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
+def _one_line_warnings(prog: str):
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, JwnnWarning):
+            print(f"{prog}: warning: {message}", file=sys.stderr if file is None else file)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    return show
+
+
+def run(parser: argparse.ArgumentParser, argv=None) -> int:
+    """Parse ``argv`` and run the chosen sub-command under the one error handler (module doc)."""
     args = parser.parse_args(argv)
-    return args.func(args)
+    prog = f"{parser.prog} {args.command}"
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warnings(prog)
+        try:
+            return args.func(args)
+        except JwnnError as e:
+            sys.stdout.flush()
+            print(f"{prog}: {' '.join(str(e).split())}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            sys.stdout.flush()
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return 130
+
+
+def main(argv=None) -> int:
+    return run(build_parser(), argv)
 
 
 if __name__ == "__main__":

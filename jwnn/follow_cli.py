@@ -3,7 +3,9 @@
 Writes ``metrics.json`` (the follower's and the tracker's metrics, the settings), ``camera.txt`` and
 ``boxes.txt`` (per-frame camera window and tracker box in frame pixels), ``pointing_error.png``
 (pointing error and true target offset over time) and prints a short table. ``CLIP`` is a clip
-folder or video (as ``jwnn track``) or ``default`` for the built-in dough clip.
+folder or video (as ``jwnn track``) or ``default`` for the built-in dough clip. Errors and files
+follow ``jwnn track`` (one-line user errors, atomic outputs, stale ones removed); a frame that
+cannot be read stops the follower with its error (``--skip-bad-frames`` replaces it instead).
 """
 from __future__ import annotations
 
@@ -12,24 +14,24 @@ from pathlib import Path
 
 import numpy as np
 
+from jwnn import atomic
+from jwnn.errors import SettingsError
+
+FOLLOW_OUTPUTS = ("metrics.json", "camera.txt", "boxes.txt", "pointing_error.png")
+
 FOLLOW_KEYS = ("frames", "pointing_error", "pointing_error_max", "target_offset", "failures", "frames_out",
                "window_exits", "frames_at_border", "quality", "fps")
 TRACK_KEYS = ("sr", "te", "te_until_failure", "ce", "precision20")
 
 
 def _load(args):
-    from jwnn.clips import load_clip, make_dough_clip
-    from jwnn.clips.clip import ClipError
+    from jwnn.cli import dough_clip, load_user_clip
 
     if args.clip == "default":
-        clip = make_dough_clip(seed=args.seed, n_frames=args.frames)
         if args.box is not None:
-            raise SystemExit("jwnn follow: --box is not used with the built-in clip (it has exact boxes)")
-        return clip
-    try:
-        return load_clip(args.clip, box=args.box)
-    except (ClipError, FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"jwnn follow: {e}") from None
+            raise SettingsError("--box is not used with the built-in clip (it has exact boxes)")
+        return dough_clip(args)
+    return load_user_clip(args)
 
 
 def _camera(text):
@@ -50,13 +52,14 @@ def _camera(text):
 def write_follow_outputs(clip, result, out: Path) -> dict:
     """Metrics JSON, per-frame camera/boxes and the pointing-error plot of a follower run."""
     from jwnn import viz
+    from jwnn.cli import frame_report, remove_stale, write_table
 
     out.mkdir(parents=True, exist_ok=True)
-    np.savetxt(out / "camera.txt", result.camera, fmt="%.0f", delimiter=",")
-    np.savetxt(out / "boxes.txt", result.boxes, fmt="%.2f", delimiter=",")
+    write_table(out / "camera.txt", result.camera, "%.0f")
+    write_table(out / "boxes.txt", result.boxes, "%.2f")
     report = {"clip": clip.name, "frames": len(clip), "eps": result.eps, "camera": list(result.camera_size),
-              "config": result.config.to_dict(), "metrics": result.metrics}
-    (out / "metrics.json").write_text(json.dumps(report, indent=2, default=float))
+              "config": result.config.to_dict(), "metrics": result.metrics, **frame_report(clip)}
+    atomic.write_text(out / "metrics.json", json.dumps(report, indent=2, default=float))
     series = {"pointing error (prediction window)": result.pointing_error}
     if np.any(np.isfinite(result.target_offset)):
         series["target offset (truth)"] = result.target_offset
@@ -64,6 +67,7 @@ def write_follow_outputs(clip, result, out: Path) -> dict:
                            title=f"follower on {clip.name} (eps {result.eps:g}, camera "
                                  f"{result.camera_size[0]}x{result.camera_size[1]})",
                            ylabel="distance from the camera centre (px)")
+    remove_stale(out, FOLLOW_OUTPUTS, FOLLOW_OUTPUTS)
     return {"metrics": out / "metrics.json", "plot": plot, "camera": out / "camera.txt", "boxes": out / "boxes.txt"}
 
 
@@ -79,15 +83,18 @@ def format_follow(result) -> str:
 
 
 def cmd_follow(args) -> int:
-    from jwnn.cli import make_config
+    from jwnn.cli import make_config, progress_wanted
+    from jwnn.errors import JwnnError
     from jwnn.track.follow import follow
 
     clip = _load(args)
     config = make_config(args)
     try:
-        result = follow(clip, config, camera=args.camera, eps=args.eps, progress=not args.quiet)
+        result = follow(clip, config, camera=args.camera, eps=args.eps, progress=progress_wanted(args))
+    except JwnnError:
+        raise
     except (TypeError, ValueError) as e:
-        raise SystemExit(f"jwnn follow: {e}") from None
+        raise SettingsError(str(e)) from None
     out = Path(args.out) if args.out else Path("runs") / f"follow_{clip.name}"
     paths = write_follow_outputs(clip, result, out)
     print(f"followed {clip.name}: {len(clip)} frames, camera {result.camera_size[0]}x{result.camera_size[1]} px, "
@@ -100,7 +107,7 @@ def cmd_follow(args) -> int:
 
 def add_parser(subparsers) -> None:
     """Add ``follow`` to the ``jwnn`` command line (called by :func:`jwnn.cli.build_parser`)."""
-    from jwnn.cli import parse_box
+    from jwnn.cli import add_progress, add_skip_bad_frames, parse_box
     from jwnn.track.follow import DEFAULT_CAMERA, DEFAULT_EPS
 
     p = subparsers.add_parser("follow", help="simulate the WiSARD follower: a camera window moved by the servo law")
@@ -114,7 +121,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--frames", type=int, default=300, help="frames of the built-in clip (CLIP = default)")
     p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_skip_bad_frames(p)
+    add_progress(p)
     p.set_defaults(func=cmd_follow)
 
 

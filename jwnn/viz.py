@@ -1,10 +1,14 @@
 """Pictures of a tracked clip: side-by-side video panels and error-over-time plots."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from jwnn import atomic
+from jwnn.errors import JwnnWarning
 
 GREEN, RED, BLUE, YELLOW = (0, 200, 0), (230, 40, 40), (40, 120, 255), (255, 220, 0)
 
@@ -56,22 +60,55 @@ def panel(frame, box, truth, mi_centre, retina, mental, response_map, caption: s
     return np.concatenate([view, col], axis=1)
 
 
+def _even(frame: np.ndarray) -> np.ndarray:
+    """Pad an odd height or width by one edge row / column (H.264 in yuv420p needs even sides)."""
+    h, w = frame.shape[:2]
+    if h % 2 or w % 2:
+        frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+    return np.ascontiguousarray(frame)
+
+
 def write_video(path: Path, frames, fps: float = 20.0) -> Path:
-    """Write RGB frames to an MP4 (mp4v), or to an MJPG AVI where the MP4 writer is unavailable."""
+    """Write RGB frames to ``path`` (an .mp4) atomically; returns the path.
+
+    H.264 (yuv420p, ``+faststart``) through ``imageio-ffmpeg``'s own ffmpeg, which browsers and
+    notebooks play. Without ``imageio-ffmpeg`` it falls back to OpenCV's MPEG-4 Part 2 (``mp4v``,
+    the only MP4 encoder in the opencv-python wheels, which browsers do not play) with a
+    :class:`~jwnn.errors.JwnnWarning` saying so.
+    """
     path = Path(path)
     frames = iter(frames)
-    first = next(frames)
+    first = _even(next(frames))
     h, w = first.shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-    if not writer.isOpened():
-        path = path.with_suffix(".avi")
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
-    if not writer.isOpened():
-        raise RuntimeError(f"OpenCV could not open a video writer for {path}")
-    writer.write(cv2.cvtColor(first, cv2.COLOR_RGB2BGR))
-    for f in frames:
-        writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    writer.release()
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        imageio_ffmpeg = None
+    with atomic.replacing(path) as tmp:
+        if imageio_ffmpeg is not None:
+            out = imageio_ffmpeg.write_frames(
+                str(tmp), (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", quality=None,
+                macro_block_size=1, ffmpeg_log_level="error",
+                output_params=["-crf", "23", "-preset", "fast", "-movflags", "+faststart"])
+            out.send(None)
+            try:
+                out.send(first)
+                for f in frames:
+                    out.send(_even(f))
+            finally:
+                out.close()
+        else:
+            warnings.warn(f"{path.name} is MPEG-4 Part 2 (OpenCV's mp4v), which browsers and notebooks do not "
+                          "play; pip install imageio-ffmpeg for H.264", JwnnWarning, stacklevel=2)
+            writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+            if not writer.isOpened():
+                raise RuntimeError(f"OpenCV could not open an mp4v video writer for {path}")
+            try:
+                writer.write(cv2.cvtColor(first, cv2.COLOR_RGB2BGR))
+                for f in frames:
+                    writer.write(cv2.cvtColor(_even(f), cv2.COLOR_RGB2BGR))
+            finally:
+                writer.release()
     return path
 
 
@@ -95,6 +132,6 @@ def plot_errors(path: Path, series: dict, phases=None, title: str = "", threshol
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic.savefig(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)

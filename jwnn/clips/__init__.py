@@ -1,6 +1,6 @@
 """Clips: frames + ground truth (:class:`Clip`), loaders for OTB folders, frame folders and videos,
 and the built-in generated "dough" clip (:func:`make_dough_clip`)."""
-from jwnn.clips.clip import Clip, ClipError, ImageFiles, MaskFiles, read_image
+from jwnn.clips.clip import Clip, ClipError, FrameError, ImageFiles, MaskFiles, read_image
 from jwnn.clips.loaders import (
     VideoFrames,
     list_clips,
@@ -16,6 +16,7 @@ from jwnn.clips.synthetic import DEFAULT_PHASES, PHASE_NAMES, make_dough_clip
 __all__ = [
     "Clip",
     "ClipError",
+    "FrameError",
     "ImageFiles",
     "MaskFiles",
     "VideoFrames",

@@ -18,21 +18,48 @@ from typing import Any, Iterator, Sequence
 import cv2
 import numpy as np
 
+from jwnn.errors import ClipError, FrameError
 from jwnn.interface import check_box_in_frame, check_frame
 from jwnn.metrics import valid_boxes
 
-__all__ = ["ClipError", "Clip", "ImageFiles", "MaskFiles", "read_image"]
+__all__ = ["ClipError", "FrameError", "Clip", "ImageFiles", "MaskFiles", "read_image", "image_damage"]
+
+_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+_PNG_START, _PNG_END = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
 
 
-class ClipError(ValueError):
-    """A clip cannot be used as given; the message names the problem (and the file)."""
+def image_damage(data: np.ndarray | bytes) -> str | None:
+    """Why the bytes of a JPEG or PNG file are cut short (None when they look whole, or for other
+    formats). A JPEG must end with its end-of-image marker (trailing zero padding allowed), a PNG
+    with its IEND chunk: a file cut anywhere fails this check, whereas the decoder would return the
+    half-decoded picture with only a console warning."""
+    b = bytes(data[:8]) if not isinstance(data, bytes) else data[:8]
+    tail = bytes(data[-64:]) if len(data) >= 64 else bytes(data)
+    if b[:2] == _JPEG_START and not tail.rstrip(b"\x00").endswith(_JPEG_END):
+        return f"truncated JPEG: {len(data)} bytes, no end-of-image marker"
+    if b[:8] == _PNG_START and not tail.rstrip(b"\x00").endswith(_PNG_END):
+        return f"truncated PNG: {len(data)} bytes, no IEND chunk"
+    return None
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
-    """Decode one image file to RGB ``uint8 [H, W, 3]``; ClipError naming the file when unreadable."""
-    img = cv2.imread(os.fspath(path), cv2.IMREAD_COLOR)
+    """Decode one image file to RGB ``uint8 [H, W, 3]``.
+
+    FrameError naming the file when it is missing, empty, cut short (:func:`image_damage`) or not
+    an image the decoder reads.
+    """
+    try:
+        data = np.fromfile(os.fspath(path), np.uint8)
+    except OSError as e:
+        raise FrameError(f"unreadable frame: {path} ({e.strerror or e})", path=path) from None
+    if data.size == 0:
+        raise FrameError(f"unreadable frame: {path} (empty file, 0 bytes)", path=path)
+    damage = image_damage(data)
+    if damage is not None:
+        raise FrameError(f"unreadable frame: {path} ({damage})", path=path)
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR)
     if img is None:
-        raise ClipError(f"unreadable frame: {path} (missing, empty or not an image)")
+        raise FrameError(f"unreadable frame: {path} (not an image the decoder reads)", path=path)
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
@@ -103,6 +130,10 @@ class Clip:
       fps: frame rate of the recording (30 when unknown).
       masks: optional lazy source or array ``[T, H, W]`` of bool object masks.
       phases: optional ``[(name, start, stop)]`` half-open frame ranges.
+      skip_bad_frames: a frame after frame 0 that cannot be read (:class:`FrameError`: missing,
+        empty, truncated, corrupt or of another size) is replaced by the last good frame before it
+        (the tracker sees no motion there) and recorded in :attr:`skipped_frames`; False (default):
+        :meth:`frame` raises the FrameError.
 
     Construction checks that there are frames, that boxes / valid / masks have one row per frame,
     that the phases fit, and decodes frame 0 to check that the first box is valid and overlaps the
@@ -117,7 +148,9 @@ class Clip:
     fps: float = 30.0
     masks: Any = None
     phases: list[tuple[str, int, int]] | None = None
+    skip_bad_frames: bool = False
     _shape: tuple[int, int] | None = field(default=None, repr=False, compare=False)
+    _skipped: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         T = len(self.frames)
@@ -174,31 +207,49 @@ class Clip:
             f = self.frames[i]
             if isinstance(f, (str, os.PathLike)):  # a plain list of file paths
                 f = read_image(f)
+        except FrameError as e:
+            raise FrameError(f"clip {self.name!r}, frame {i}: {e}", frame=i, path=e.path) from None
         except ClipError:
             raise
         except (OSError, cv2.error) as e:
-            raise ClipError(f"clip {self.name!r}: unreadable {_describe(self.frames, i)}: {e}") from e
+            raise FrameError(f"clip {self.name!r}: unreadable {_describe(self.frames, i)}: {e}", frame=i) from e
         try:
             return check_frame(f)
         except ValueError as e:
-            raise ClipError(f"clip {self.name!r}: {_describe(self.frames, i)}: {e}") from e
+            raise FrameError(f"clip {self.name!r}: {_describe(self.frames, i)}: {e}", frame=i) from e
 
-    def frame(self, i: int) -> np.ndarray:
-        """Frame ``i`` as RGB ``uint8 [H, W, 3]``; ClipError if it differs in size from frame 0."""
-        T = len(self)
-        if not -T <= i < T:
-            raise IndexError(f"clip {self.name!r} has {T} frames; asked for frame {i}")
-        i = int(i) % T
+    def _checked(self, i: int) -> np.ndarray:
         f = self._decode(i)
         if i == 0 and self._shape is None:
             self._shape = (int(f.shape[0]), int(f.shape[1]))
         elif f.shape[:2] != self.frame_shape:
             H, W = self.frame_shape
-            raise ClipError(
+            raise FrameError(
                 f"clip {self.name!r}: frames of changing size: {_describe(self.frames, i)} is "
-                f"{f.shape[1]}x{f.shape[0]} but frame 0 is {W}x{H}"
+                f"{f.shape[1]}x{f.shape[0]} but frame 0 is {W}x{H}", frame=i
             )
         return f
+
+    def frame(self, i: int) -> np.ndarray:
+        """Frame ``i`` as RGB ``uint8 [H, W, 3]``; FrameError if it cannot be read or differs in
+        size from frame 0 (with ``skip_bad_frames``: the last good frame before it, see the class)."""
+        T = len(self)
+        if not -T <= i < T:
+            raise IndexError(f"clip {self.name!r} has {T} frames; asked for frame {i}")
+        i = int(i) % T
+        for j in range(i, -1, -1):
+            try:
+                return self._checked(j)
+            except FrameError as e:
+                if not self.skip_bad_frames or j == 0:
+                    raise
+                self._skipped.setdefault(j, str(e))
+        raise AssertionError("unreachable: frame 0 either decodes or raises")
+
+    @property
+    def skipped_frames(self) -> dict[int, str]:
+        """``{frame index: why}`` of the frames replaced so far (``skip_bad_frames``), in order."""
+        return dict(sorted(self._skipped.items()))
 
     def mask(self, i: int) -> np.ndarray:
         """Object mask of frame ``i`` as ``bool [H, W]`` (ClipError when the clip has none)."""
@@ -239,6 +290,7 @@ class Clip:
             fps=self.fps,
             masks=None if self.masks is None else _Slice(self.masks, start, stop),
             phases=phases,
+            skip_bad_frames=self.skip_bad_frames,
         )
 
     def phase(self, name: str) -> "Clip":
@@ -287,5 +339,6 @@ class Clip:
         return (
             f"Clip({self.name!r}, {len(self)} frames {shape}, {int(self.valid.sum())} valid boxes, "
             f"fps={self.fps:g}{', masks' if self.masks is not None else ''}"
+            f"{', skip_bad_frames' if self.skip_bad_frames else ''}"
             f"{', phases=' + str([p[0] for p in self.phases]) if self.phases else ''})"
         )

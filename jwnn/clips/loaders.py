@@ -2,9 +2,10 @@
 or a video file, plus :func:`load_clip` that picks one by looking at the path.
 
 OTB layout: ``<clip>/img/*.jpg|png`` (sorted by name, numbers compared as numbers) and
-``<clip>/groundtruth_rect.txt``, one ``x,y,w,h`` a line with comma, tab or whitespace delimiters.
-Rows that cannot be parsed become NaN (invalid frames, skipped by the metrics); rows of 8 numbers
-(a VOT polygon) become its axis-aligned hull. An optional ``masks/`` folder (e.g. DAVIS) is attached
+``<clip>/groundtruth_rect.txt``, one ``x,y,w,h`` a line with comma, tab or whitespace delimiters
+(:func:`read_boxes`: a row that does not parse is an error naming the file and line; NaN rows and
+empty lines mean "no truth for this frame"; rows of 8 numbers, a VOT polygon, become its
+axis-aligned hull). An optional ``masks/`` folder (e.g. DAVIS) is attached
 as lazy masks matched to the frames by file stem. The frame rate is read from ``fps.txt`` (one
 number) when present, else 30.
 """
@@ -19,7 +20,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from jwnn.clips.clip import Clip, ClipError, ImageFiles, MaskFiles
+from jwnn.clips.clip import Clip, ImageFiles, MaskFiles
+from jwnn.errors import ClipError, JwnnWarning, NeedsBoxError
 from jwnn.interface import as_box
 
 __all__ = [
@@ -69,12 +71,14 @@ def _find_gt(path: Path) -> Path | None:
 
 
 def read_boxes(path: str | os.PathLike) -> np.ndarray:
-    """Ground-truth boxes ``[T, 4]`` float64 from a text file, one box a line.
+    """Ground-truth boxes ``[T, 4]`` float64 from a text file, one box a line (line i = frame i).
 
     Delimiters: comma, semicolon, tab or spaces. 4 numbers are ``x, y, w, h``; 8 numbers are a
-    polygon (VOT) turned into its axis-aligned hull. Any other line (text, a wrong count of
-    numbers) becomes a NaN row, which the validity rule marks invalid. Trailing empty lines are
-    dropped; empty lines in the middle are NaN rows (so line i stays frame i).
+    polygon (VOT) turned into its axis-aligned hull. Numbers are Python floats, so ``NaN``, ``inf``
+    and values too large for a float (read as inf) are accepted; such a row, an empty line in the
+    middle, or a box with ``w <= 0`` or ``h <= 0`` means "no truth for this frame" (the validity
+    rule marks it invalid and every metric skips it). Trailing empty lines are dropped. Anything
+    else (text, another count of numbers) raises ClipError naming the file and the line.
     """
     path = Path(path)
     try:
@@ -86,16 +90,32 @@ def read_boxes(path: str | os.PathLike) -> np.ndarray:
     out = np.full((len(lines), 4), np.nan)
     for i, line in enumerate(lines):
         fields = [f for f in _SPLIT.split(line.strip()) if f]
+        if not fields:
+            continue
         try:
             vals = [float(f) for f in fields]
         except ValueError:
-            continue
+            bad = next(f for f in fields if not _is_float(f))
+            raise ClipError(f"ground truth {path}, line {i + 1}: {bad[:40]!r} is not a number "
+                            "(a row is x,y,w,h; NaN for a frame without truth)") from None
         if len(vals) == 4:
             out[i] = vals
         elif len(vals) == 8:
             xs, ys = np.array(vals[0::2]), np.array(vals[1::2])
-            out[i] = [xs.min(), ys.min(), xs.max() - xs.min(), ys.max() - ys.min()]
+            with np.errstate(invalid="ignore"):
+                out[i] = [xs.min(), ys.min(), xs.max() - xs.min(), ys.max() - ys.min()]
+        else:
+            raise ClipError(f"ground truth {path}, line {i + 1}: {len(vals)} numbers; a row is 4 "
+                            "(x,y,w,h) or 8 (a polygon)")
     return out
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def read_fps(folder: str | os.PathLike, default: float = DEFAULT_FPS) -> float:
@@ -108,21 +128,24 @@ def read_fps(folder: str | os.PathLike, default: float = DEFAULT_FPS) -> float:
                 return v
         except (ValueError, IndexError):
             pass
-        warnings.warn(f"{f} holds no positive number; using {default} fps", stacklevel=3)
+        warnings.warn(f"{f} holds no positive number; using {default} fps", JwnnWarning, stacklevel=3)
     return float(default)
+
+
+def _warn_length(name: str, nf: int, nb: int) -> int:
+    """Warn (one line) that ``nb`` truth rows do not match ``nf`` frames; returns the shorter."""
+    n = min(nf, nb)
+    more = "ground-truth rows" if nb > nf else "frames"
+    warnings.warn(f"clip {name!r}: {nb} ground-truth rows for {nf} frames ({abs(nb - nf)} more {more}); "
+                  f"using the first {n}", JwnnWarning, stacklevel=4)
+    return n
 
 
 def _match_length(name: str, frames: Any, boxes: np.ndarray):
     nf, nb = len(frames), len(boxes)
     if nf == nb:
         return frames, boxes
-    n = min(nf, nb)
-    more = "ground-truth rows" if nb > nf else "frames"
-    warnings.warn(
-        f"clip {name!r}: {nb} ground-truth rows for {nf} frames ({abs(nb - nf)} more {more}); "
-        f"using the first {n}",
-        stacklevel=3,
-    )
+    n = _warn_length(name, nf, nb)
     if nf > n:
         frames = ImageFiles(frames.paths[:n]) if isinstance(frames, ImageFiles) else frames[:n]
     return frames, boxes[:n]
@@ -136,7 +159,7 @@ def _attach_masks(path: Path, files: list[Path]) -> MaskFiles | None:
     paths = [by_stem.get(f.stem) for f in files]
     if any(p is None for p in paths):
         missing = sum(p is None for p in paths)
-        warnings.warn(f"{mdir}: {missing} frames have no mask; masks not attached", stacklevel=3)
+        warnings.warn(f"{mdir}: {missing} frames have no mask; masks not attached", JwnnWarning, stacklevel=3)
         return None
     return MaskFiles(paths)
 
@@ -267,7 +290,7 @@ def load_video(path: str | os.PathLike, box: Any = None, gt: Any = None) -> Clip
     if not path.exists():
         raise ClipError(f"video does not exist: {path}")
     if box is None and gt is None:
-        raise ClipError(f"video {path}: give a first box or a ground truth")
+        raise NeedsBoxError(f"video {path} has no ground truth ({path.stem}.txt beside it) and no first box")
     frames = VideoFrames(path)
     if len(frames) == 0:
         raise ClipError(f"no frames: video {path} decodes to 0 frames")
@@ -276,13 +299,7 @@ def load_video(path: str | os.PathLike, box: Any = None, gt: Any = None) -> Clip
         if boxes.ndim != 2 or boxes.shape[1] != 4:
             raise ClipError(f"video {path}: ground truth must be [T, 4]; got shape {boxes.shape}")
         if len(boxes) != len(frames):
-            n = min(len(boxes), len(frames))
-            warnings.warn(
-                f"clip {path.stem!r}: {len(boxes)} ground-truth rows for {len(frames)} frames "
-                f"({abs(len(boxes) - len(frames))} more "
-                f"{'ground-truth rows' if len(boxes) > len(frames) else 'frames'}); using the first {n}",
-                stacklevel=2,
-            )
+            n = _warn_length(path.stem, len(frames), len(boxes))
             boxes = boxes[:n]
             frames._n = n
         if box is not None:
@@ -310,10 +327,10 @@ def load_clip(path: str | os.PathLike, box: Any = None) -> Clip:
                 boxes[0] = _first_box_only(box, 1)[0]
                 clip = Clip(clip.name, clip.frames, boxes, None, clip.fps, clip.masks, clip.phases)
             return clip
+        files = _files_or_fail(path)
         if box is None:
-            raise ClipError(
-                f"{path} has frames but no ground truth ({', '.join(GT_NAMES)}); give a first box"
-            )
+            raise NeedsBoxError(f"{path} has {len(files)} frames but no ground truth "
+                                f"({' or '.join(GT_NAMES)}) and no first box")
         return load_frames(path, box)
     if path.suffix.lower() in IMAGE_EXTENSIONS:
         raise ClipError(f"{path} is a single image; give the folder of frames")

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from jwnn.clips.clip import Clip
+from jwnn.errors import ClipError
 
 __all__ = ["PHASE_NAMES", "DEFAULT_PHASES", "DoughFrames", "DoughMasks", "make_dough_clip"]
 
@@ -52,20 +53,25 @@ _N_NOISE = 8  # frames of sensor noise, picked per frame index
 def _phase_lengths(phases, n_frames) -> list[tuple[str, int]]:
     phases = [(str(n), float(w)) for n, w in phases]
     if not phases:
-        raise ValueError("phases is empty; give at least one (name, length) pair")
+        raise ClipError("phases is empty; give at least one (name, length) pair")
     for n, w in phases:
         if n not in PHASE_NAMES:
-            raise ValueError(f"unknown phase {n!r}; known phases: {', '.join(PHASE_NAMES)}")
+            raise ClipError(f"unknown phase {n!r}; known phases: {', '.join(PHASE_NAMES)}")
         if not w > 0:
-            raise ValueError(f"phase {n!r} needs a positive length; got {w}")
+            raise ClipError(f"phase {n!r} needs a positive length; got {w}")
     total = sum(w for _, w in phases)
     n_frames = int(round(total)) if n_frames is None else int(n_frames)
-    if n_frames < len(phases) * 4:
-        raise ValueError(f"n_frames={n_frames} is too short for {len(phases)} phases (>= 4 frames each)")
-    cum = np.round(np.cumsum([w for _, w in phases]) / total * n_frames).astype(int)
-    lengths = np.diff(np.concatenate([[0], cum]))
-    if np.any(lengths < 4):
-        raise ValueError(f"phase lengths {lengths.tolist()} for n_frames={n_frames}: each needs >= 4")
+
+    def split(n):
+        cum = np.round(np.cumsum([w for _, w in phases]) / total * n).astype(int)
+        return np.diff(np.concatenate([[0], cum]))
+
+    lengths = split(n_frames)
+    if n_frames < len(phases) * 4 or np.any(lengths < 4):
+        upper = int(np.ceil(5 * total / min(w for _, w in phases))) + len(phases)  # every share >= 4.5
+        least = next((n for n in range(len(phases) * 4, upper) if np.all(split(n) >= 4)), upper)
+        raise ClipError(f"n_frames={n_frames} is too short for {len(phases)} phases of >= 4 frames each "
+                        f"(these phases need at least {least})")
     return [(n, int(k)) for (n, _), k in zip(phases, lengths)]
 
 
@@ -512,16 +518,16 @@ def make_dough_clip(
     """
     W, H = (int(v) for v in size)
     if W < 32 or H < 32:
-        raise ValueError(f"size must be at least 32 x 32 (W, H); got {size}")
+        raise ClipError(f"size must be at least 32 x 32 (W, H); got {size}")
     if not 4 <= dough_size <= min(W, H) / max(growth, 1.0) - 8:
-        raise ValueError(
+        raise ClipError(
             f"dough_size={dough_size} does not fit a {W}x{H} frame with growth {growth} "
             f"(needs 4 <= dough_size <= {min(W, H) / max(growth, 1.0) - 8:.0f})"
         )
     if not growth >= 1.0:
-        raise ValueError(f"growth must be >= 1; got {growth}")
+        raise ClipError(f"growth must be >= 1; got {growth}")
     if not max_speed > 0:
-        raise ValueError(f"max_speed must be > 0; got {max_speed}")
+        raise ClipError(f"max_speed must be > 0; got {max_speed}")
     lengths = _phase_lengths(phases, n_frames)
     plan = _Plan(int(seed), (W, H), lengths, float(dough_size), float(growth), float(max_speed),
                  int(n_toppings))

@@ -80,15 +80,15 @@ def camera_size(frame_shape, box, camera=DEFAULT_CAMERA, margin: float = 0.0) ->
     if isinstance(camera, (int, float, np.floating, np.integer)) and not isinstance(camera, bool):
         c = float(camera)
         if not 0.0 < c <= 1.0:
-            raise ValueError(f"follow: camera as a number is a fraction (0, 1] of the frame side; got {camera!r}")
+            raise ValueError(f"camera as a number is a fraction (0, 1] of the frame side; got {camera!r}")
         cw, ch = c * W, c * H
     else:
         try:
             cw, ch = (float(v) for v in camera)
         except (TypeError, ValueError):
-            raise TypeError(f"follow: camera is a fraction (0, 1] or (w, h) pixels; got {camera!r}") from None
+            raise TypeError(f"camera is a fraction (0, 1] or (w, h) pixels; got {camera!r}") from None
         if not (cw >= 1 and ch >= 1):
-            raise ValueError(f"follow: camera (w, h) must be at least 1 x 1 pixels; got {camera!r}")
+            raise ValueError(f"camera (w, h) must be at least 1 x 1 pixels; got {camera!r}")
     bw, bh = float(box[2]), float(box[3])
     cw = max(cw, bw + 2 * margin)
     ch = max(ch, bh + 2 * margin)
@@ -125,9 +125,9 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     try:
         eps = float(eps)
     except (TypeError, ValueError):
-        raise TypeError(f"follow: eps must be a number >= 0; got {eps!r}") from None
+        raise TypeError(f"eps must be a number >= 0; got {eps!r}") from None
     if not (np.isfinite(eps) and eps >= 0):
-        raise ValueError(f"follow: eps must be a finite number >= 0; got {eps!r}")
+        raise ValueError(f"eps must be a finite number >= 0; got {eps!r}")
     T = len(clip)
     frame_hw = np.array(clip.frame_shape, np.float64)  # (H, W)
     box0 = np.asarray(clip.first_box, np.float64)

@@ -9,6 +9,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jwnn.clips.clip import Clip
+from jwnn.errors import FrameError
 from jwnn.track.config import TrackerConfig
 from jwnn.track.tracker import StepOutput, start
 
@@ -22,6 +23,12 @@ class TrackResult(NamedTuple):
     compile_seconds: float  # first-call compilation of init + step (not in step_seconds)
     config: TrackerConfig
     retina: tuple
+    failure: dict | None = None  # {"frame": i, "error": message} when frame i could not be read
+
+    @property
+    def frames(self) -> int:
+        """Frames tracked: ``len(clip)``, or the index of the frame that failed."""
+        return len(self.step_seconds)
 
     @property
     def boxes(self) -> np.ndarray:
@@ -44,6 +51,8 @@ IMAGE_FIELDS = ("mental", "retina", "response_map")
 def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:
     """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
 
+    A frame after frame 0 that cannot be read (:class:`~jwnn.errors.FrameError`) ends the track
+    there: the result holds the frames before it and ``failure = {"frame": i, "error": ...}``.
     ``keep_images=False`` drops the per-frame mental images, retinas and response maps (memory);
     those fields are then empty arrays ``[T, 0]``.
     """
@@ -61,9 +70,14 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     outs = [keep(first)]  # device arrays; fetched to the host once, at the end
     steps = [0.0]
     bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
+    failure = None
     for i in bar:
         t0 = time.perf_counter()
-        frame = clip.frame(i)
+        try:
+            frame = clip.frame(i)
+        except FrameError as e:
+            failure = {"frame": i, "error": str(e)}
+            break
         decode.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         state, out = trk.step(state, frame)
@@ -76,16 +90,20 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
             dt = time.perf_counter() - t0
         steps.append(dt)
         outs.append(keep(out))
+    bar.close()
+    n = len(steps)
     steps[0] = steps[1] if n > 1 else 0.0  # init costs about one step
     host = jax.device_get(outs)
     stacked = StepOutput(*[np.zeros((n, 0), np.float32) if f[0] is None else np.stack(f) for f in zip(*host)])
-    return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina)
+    return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina, failure)
 
 
 def summarize(result: TrackResult, clip: Clip) -> dict:
     """The metrics of DESIGN.md for a tracked clip (TE from the MI centre), plus fps."""
     from jwnn import metrics
 
+    if result.frames < len(clip):  # the track ended at a frame that could not be read
+        clip = clip.subclip(0, result.frames)
     out = metrics.summarize(result.boxes, clip.boxes, clip.valid, radius=result.config.radius,
                             mi_centres=result.outputs.mi_centre, seconds=result.step_seconds)
     out["te_robust"] = float(np.nanmean(np.where(
