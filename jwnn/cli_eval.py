@@ -4,9 +4,13 @@
               [--sweep n=6,8 radius=8,10 ...] [--batch/--no-batch] [--grid exact|median|HxW]
     jwnn eval --list
 
-Writes OUT/results/<tracker>/<clip>.{txt,json} as each clip finishes (a rerun resumes), then
-OUT/report.json, OUT/report.md and OUT/plots/ (and OUT/sweep.{json,md} with --sweep). Trackers that
-are not installed here are skipped with the reason. Several hosts: ``--coordinator HOST:PORT
+Writes OUT/results/<tracker>/<clip>.{txt,json} as each clip finishes, atomically; a rerun resumes
+the clips done with the same settings and refuses results made with others (--force redoes them).
+Then OUT/report.json, OUT/report.md and OUT/plots/ (and OUT/sweep.{json,md} with --sweep), over
+the clips and trackers of this run. Trackers that are not installed here are skipped with the
+reason. The console ends with the failed (tracker, clip) pairs; the exit status is 2 when none
+succeeded or no tracker asked for can run. Progress bars only on a terminal (--progress forces
+them); otherwise one line per finished clip. Several hosts: ``--coordinator HOST:PORT
 --num-processes N --process-id I`` on each; the clips are split by process index and process 0
 writes the report once all have finished.
 
@@ -19,6 +23,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from jwnn.errors import ClipError, JwnnError, NeedsBoxError, ResumeError, SettingsError
 
 
 def _config(items):
@@ -65,7 +71,7 @@ def resolve_clips(paths) -> list[Path]:
     for p in paths:
         p = Path(p)
         if not p.exists():
-            raise FileNotFoundError(f"--clips: {p} does not exist")
+            raise ClipError(f"--clips: {p} does not exist")
         found = list_clips(p) if p.is_dir() else []
         out.extend(found if found else [p])
     return out
@@ -88,82 +94,165 @@ def add_eval_parser(subparsers) -> argparse.ArgumentParser:
                    help="run DRASiW batched over clips (vmapped, sharded over devices)")
     p.add_argument("--grid", default="exact", help="batch retina grid: exact (per clip), median, or HxW")
     p.add_argument("--resume", action=argparse.BooleanOptionalAction, default=True,
-                   help="skip clips already complete in --out")
+                   help="skip clips already complete in --out with the same settings")
+    p.add_argument("--force", action="store_true",
+                   help="redo results in --out made with other settings (without it, resuming refuses them)")
     p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--seed", type=int, default=0, help="seed of every tracker")
     p.add_argument("--list", action="store_true", help="list the trackers and whether they can run here")
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (several processes)")
     p.add_argument("--num-processes", type=int, default=None)
     p.add_argument("--process-id", type=int, default=None)
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    from jwnn.cli import add_progress, add_skip_bad_frames
+
+    add_skip_bad_frames(p)
+    add_progress(p)
     p.set_defaults(func=run_eval)
     return p
 
 
+def _clip_name(path: Path) -> str:
+    return path.name if path.is_dir() else path.stem
+
+
+def _for_eval(error: BaseException) -> BaseException:
+    if isinstance(error, NeedsBoxError):
+        return NeedsBoxError(f"{error}; jwnn eval needs a ground-truth file in each clip folder")
+    return error
+
+
+def _print_record(rec: dict) -> None:
+    """The plain line per finished clip (when there are no progress bars)."""
+    if rec.get("status") == "ok":
+        m = rec.get("metrics", {})
+        auc, fps = m.get("auc"), m.get("fps")
+        print(f"{rec['tracker']} / {rec['clip']}: ok, {rec.get('frames')} frames, auc "
+              f"{'-' if auc is None else f'{auc:.3f}'}, {'-' if fps is None else f'{fps:.0f}'} fps", flush=True)
+    else:
+        print(f"{rec['tracker']} / {rec['clip']}: failed: {_first_line(rec.get('error', ''))}", flush=True)
+
+
+def _first_line(text: str, width: int = 200) -> str:
+    line = (text or "").strip().splitlines()[0] if (text or "").strip() else ""
+    return line if len(line) <= width else line[: width - 3] + "..."
+
+
+def _plans(specs, clips, config, grid, grid_spec, args) -> list[tuple]:
+    """``(results name, settings hash, clips)`` of every result this run will write."""
+    from jwnn.evaluate import batch, runner, sweep
+
+    plans = []
+    for spec in specs:
+        if spec.jax and args.batch:
+            plans += [(g.name, batch.group_hash(g), [clips[i] for i in g.clips])
+                      for g in batch.plan_groups(clips, config, name=spec.name, grid=grid)]
+        else:
+            cfg = config if spec.family == "drasiw" else None
+            plans.append((spec.name, runner.settings_hash(spec.name, cfg, args.seed), clips))
+    for name, cfg in (sweep.settings(config, grid_spec) if grid_spec else []):
+        plans += [(g.name, batch.group_hash(g), [clips[i] for i in g.clips])
+                  for g in batch.plan_groups(clips, cfg, name=name, grid=grid)]
+    return plans
+
+
 def run_eval(args) -> int:
-    """Run ``jwnn eval`` from parsed arguments; returns the exit status."""
+    """Run ``jwnn eval`` from parsed arguments; returns the exit status (user errors raise JwnnError)."""
+    from jwnn import atomic
+    from jwnn.cli import progress_wanted
     from jwnn.evaluate import batch, registry, report, runner, sweep
 
     if args.list:
         print(registry.describe())
         return 0
     if not args.clips or not args.out:
-        print("jwnn eval: --clips and --out are required (or --list)", file=sys.stderr)
-        return 2
+        raise SettingsError("--clips and --out are required (or --list)")
     try:
-        config = _config(args.config).replace(seed=args.seed) if args.config else _config(None).replace(seed=args.seed)
+        config = _config(args.config).replace(seed=args.seed)
         grid = _grid(args.grid)
-        clips = resolve_clips(args.clips)
-        names = [n.strip() for n in args.trackers.split(",") if n.strip()]
-        specs = [registry.get(n) for n in names]
+        specs = [registry.get(n.strip()) for n in args.trackers.split(",") if n.strip()]
         grid_spec = sweep.parse_grid(args.sweep, config) if args.sweep else None
-    except (ValueError, TypeError, FileNotFoundError) as e:
-        print(f"jwnn eval: {e}", file=sys.stderr)
-        return 2
+    except JwnnError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise SettingsError(str(e)) from None
+    paths = resolve_clips(args.clips)
+    missing = {s.name: s.missing() for s in specs}
+    runnable = [s for s in specs if missing[s.name] is None]
+    if not runnable and not grid_spec:
+        why = "; ".join(f"{n}: {w}" for n, w in missing.items())
+        raise JwnnError(f"no tracker asked for can run here ({why or 'none given'}); see jwnn eval --list")
+    for n, why in missing.items():
+        if why is not None:
+            print(f"jwnn eval: skipping {n}: {why}", file=sys.stderr)
     distributed = bool(args.num_processes and args.num_processes > 1)
     if distributed:
         batch.initialize(args.coordinator, args.num_processes, args.process_id)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    progress = not args.quiet
+    if not distributed:  # other processes may be writing their temporary files right now
+        atomic.remove_stale(out)
+    load_errors: dict[str, BaseException] = {}
+    clips = runner.load_clips(batch.process_share(paths) if distributed else paths,
+                              lambda name, e: load_errors.__setitem__(name, _for_eval(e)))
+    for c in clips:
+        c.skip_bad_frames = args.skip_bad_frames
+    if args.resume and not args.force:  # refuse before anything runs
+        other = sorted({(name, c) for name, h, cs in _plans(runnable, clips, config, grid, grid_spec, args)
+                        for c in runner.check_resume(out, name, cs, h, force=True)})
+        if other:
+            shown = ", ".join(f"{n}/{c}" for n, c in other[:4]) + (f" and {len(other) - 4} more" if len(other) > 4 else "")
+            raise ResumeError(f"{out / runner.RESULTS} holds results made with other settings ({shown}); resuming "
+                              "would mix two configurations: use --force to redo them, --no-resume to redo every "
+                              "clip, or another --out")
+    names = [s.name for s in runnable] + [n for n, _ in (sweep.settings(config, grid_spec) if grid_spec else [])]
+    for name in names:
+        for cn, e in load_errors.items():
+            runner.write_failure(out, name, cn, e)
+    progress = progress_wanted(args)
+    common = dict(resume=args.resume, force=args.force, progress=progress,
+                  on_record=None if progress else _print_record)
     ran = []
-    for spec in specs:
-        why = spec.missing()
-        if why is not None:
-            print(f"jwnn eval: skipping {spec.name}: {why}", file=sys.stderr)
-            continue
+    for spec in runnable:
         ran.append(spec.name)
         if spec.jax and args.batch:
-            batch.evaluate_batch(out, clips, config, name=spec.name, grid=grid, resume=args.resume,
-                                 progress=progress, distributed=distributed)
+            batch.evaluate_batch(out, clips, config, name=spec.name, grid=grid, **common)
         else:
-            mine = batch.process_share(clips) if distributed else clips
             cfg = config if spec.family == "drasiw" else None
-            runner.run([spec.name], mine, out, config=cfg, seed=args.seed, resume=args.resume, progress=progress)
+            runner.run([spec.name], clips, out, config=cfg, seed=args.seed, **common)
     best = None
     if grid_spec:
-        best = sweep.run_sweep(out, clips, config, grid_spec, grid_mode=grid, criterion=args.criterion,
-                               resume=args.resume, progress=progress, distributed=distributed)
+        best = sweep.run_sweep(out, clips, config, grid_spec, grid_mode=grid, criterion=args.criterion, **common)
         ran += list(best["settings"])
     if distributed:
         batch.barrier("jwnn-eval-done")
     import jax
 
-    if jax.process_index() == 0:
-        rep = report.write_report(out, plots=args.plots, trackers=ran)
-        print(report.markdown(rep).split("\n## ", 2)[1].split("\n", 1)[1].strip())
-        if best:
-            print(f"\nbest sweep setting ({best['criterion']}): {best['overall']}")
-        print(f"\nreport: {out / 'report.md'}")
+    if jax.process_index() != 0:
+        return 0
+    rep = report.write_report(out, plots=args.plots, trackers=ran, clips=[_clip_name(p) for p in paths])
+    print(report.markdown(rep).split("\n## ", 2)[1].split("\n", 1)[1].strip())
+    if best:
+        print(f"\nbest sweep setting ({best['criterion']}): {best['overall']}")
+    print(f"\nreport: {out / 'report.md'}")
+    fails = report.failures(rep)
+    done = sum(rep[t]["_overall"]["clips"] for t in rep)
+    if fails:
+        print(f"\nfailed: {len(fails)} of {len(fails) + done} (tracker, clip) pairs")
+        for t, c, e in fails:
+            print(f"  {t} / {c}: {_first_line(e)}")
+    if done == 0:
+        raise JwnnError(f"no (tracker, clip) pair succeeded ({len(fails)} failed, listed above)" if fails
+                        else "no (tracker, clip) pair succeeded: no clip was evaluated")
     return 0
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="jwnn")
+    from jwnn.cli import Parser, run
+
+    parser = Parser(prog="jwnn")
     sub = parser.add_subparsers(dest="command", required=True)
     add_eval_parser(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return run(parser, argv)
 
 
 if __name__ == "__main__":

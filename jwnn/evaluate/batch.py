@@ -419,6 +419,13 @@ def run_batch(clips: Sequence[Clip], config: TrackerConfig | None = None, *, nam
 
 
 # ----------------------------------------------------------------------------- with result files
+def group_hash(group: Group) -> str:
+    """The runner's :func:`~jwnn.evaluate.runner.settings_hash` of a group's results."""
+    from jwnn.evaluate.runner import settings_hash
+
+    return settings_hash(group.name, group.config, group.config.seed, group.grid)
+
+
 def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray, dict]:
     """The runner's JSON record for a batched clip (metrics, timing, settings, batch layout)."""
     from jwnn.evaluate.runner import SR_RADIUS, clip_metrics
@@ -432,7 +439,7 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
     rec = {"mode": "batch", "sr_radius": SR_RADIUS, "metrics": m,
            "timing": {"fps": fps, "track_seconds": r.seconds,
                       "group_compile_seconds": group.compile_seconds},
-           "per_frame": per_frame, "settings": group.config.to_dict(),
+           "per_frame": per_frame, "settings": group.config.to_dict(), "settings_hash": group_hash(group),
            "batch": {"grid": group.grid, "retina": list(group.retina), "cell": list(cell),
                      "natural_retina": list(natural_retina(group.config, clip)),
                      "lanes": group.lanes, "devices": jax.local_device_count(),
@@ -441,18 +448,26 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
 
 
 def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resume: bool = True,
-                    devices=None, lanes: int | None = None, progress: bool = True) -> dict[str, dict[str, dict]]:
+                    force: bool = False, devices=None, lanes: int | None = None, progress: bool = True,
+                    on_record=None) -> dict[str, dict[str, dict]]:
     """:func:`run_groups` writing each clip's result files as it finishes (runner layout), resuming
-    (complete clips are dropped from the groups first) and recording failures."""
+    (clips complete with the same settings are dropped from the groups first; results made with
+    other settings refuse the run unless ``force``, :func:`~jwnn.evaluate.runner.check_resume``),
+    recording failures and calling ``on_record(record)`` for each record written."""
     from jwnn.evaluate import runner
 
     records: dict[str, dict[str, dict]] = {}
+    note = on_record or (lambda rec: None)
+    if resume:
+        for g in groups:
+            runner.check_resume(out, g.name, [clips[ci] for ci in g.clips], group_hash(g), force)
     todo = []
     for g in groups:
         keep = []
+        h = group_hash(g)
         for ci in g.clips:
             c = clips[ci]
-            if resume and runner.is_complete(out, g.name, c.name, len(c)):
+            if resume and runner.is_complete(out, g.name, c.name, len(c), h):
                 records.setdefault(g.name, {})[c.name] = runner.read_record(out, g.name, c.name)
             else:
                 keep.append(ci)
@@ -462,17 +477,21 @@ def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resu
     def done(g, ci, r):
         boxes, rec = record_for(g, clips[ci], r)
         records.setdefault(g.name, {})[clips[ci].name] = runner.write_result(out, g.name, clips[ci], boxes, rec)
+        note(records[g.name][clips[ci].name])
 
     def failed(g, ci, e):
-        records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e)
+        records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e,
+                                                                              group_hash(g))
+        note(records[g.name][clips[ci].name])
 
     run_groups(clips, todo, devices=devices, lanes=lanes, progress=progress, on_done=done, on_fail=failed)
     return records
 
 
 def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *, name: str = "drasiw",
-                   grid="exact", resume: bool = True, devices=None, lanes: int | None = None,
-                   progress: bool = True, distributed: bool = False) -> dict[str, dict[str, dict]]:
+                   grid="exact", resume: bool = True, force: bool = False, devices=None,
+                   lanes: int | None = None, progress: bool = True, distributed: bool = False,
+                   on_record=None) -> dict[str, dict[str, dict]]:
     """Batched DRASiW evaluation of ``clips`` (Clip objects or paths) into ``out``.
 
     ``distributed=True``: this process takes only its :func:`process_share` of the clips (call
@@ -487,7 +506,7 @@ def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *,
     loaded = runner.load_clips(clips, lambda cn, e: records[name].__setitem__(
         cn, runner.write_failure(out, name, cn, e)))
     groups = plan_groups(loaded, config, name=name, grid=grid)
-    for k, v in evaluate_groups(out, loaded, groups, resume=resume, devices=devices, lanes=lanes,
-                                progress=progress).items():
+    for k, v in evaluate_groups(out, loaded, groups, resume=resume, force=force, devices=devices, lanes=lanes,
+                                progress=progress, on_record=on_record).items():
         records.setdefault(k, {}).update(v)
     return records

@@ -7,7 +7,9 @@ clip is ``{"error": "..."}``. NaN is written as null.
 Plots (matplotlib, Agg): ``plots/precision.png`` (share of frames with CE <= threshold, 0..50 px,
 mean over clips; precision@20 in the legend), ``plots/success.png`` (share of frames with IoU >
 threshold, mean over clips; AUC in the legend) and ``plots/error_<clip>.png`` (CE per frame for every
-tracker, the SR threshold as a dashed line).
+tracker, the SR threshold as a dashed line). No plot is drawn without data (a curve plot needs one
+completed clip, an error plot one tracker that completed that clip); plots of an earlier run that
+this one does not draw are removed, and every file is written atomically.
 """
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from jwnn import metrics
-from jwnn.evaluate.runner import RESULTS, _atomic_write, _clean
+from jwnn import atomic
+from jwnn.evaluate.runner import RESULTS, _clean
 
 KEYS = ("sr", "precision20", "auc", "te", "fps")
 EXTRA = ("ce", "te_until_failure", "frames")
@@ -98,10 +101,15 @@ def markdown(rep: dict, title: str = "Evaluation") -> str:
                 cells.append("n/a" if r is None else ("failed" if "error" in r else _fmt(r[k], k)))
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
         lines.append("| **mean** | " + " | ".join(_fmt(rep[t]["_overall"][k], k) for t in trackers) + " |")
-    fails = [(t, c, r["error"]) for t in trackers for c, r in rep[t].items() if c != "_overall" and "error" in r]
+    fails = failures(rep)
     if fails:
         lines += ["", "## Failures", ""] + [f"- {t} / {c}: {e}" for t, c, e in fails]
     return "\n".join(lines) + "\n"
+
+
+def failures(rep: dict) -> list[tuple[str, str, str]]:
+    """``(tracker, clip, error)`` of every failed pair in a report.json structure."""
+    return [(t, c, r["error"]) for t in rep for c, r in rep[t].items() if c != "_overall" and "error" in r]
 
 
 def _per_frame(rec, key):
@@ -141,7 +149,7 @@ def _curve_plot(plt, path: Path, x, lines: dict, xlabel: str, ylabel: str, title
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc=loc, framealpha=0.8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic.savefig(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -157,53 +165,63 @@ def plot(records: dict[str, dict[str, dict]], folder, per_clip: bool = True) -> 
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     cv = curves(records)
-    order = sorted(cv, key=lambda t: -float(np.mean(cv[t]["success"])))
-    by_p20 = sorted(cv, key=lambda t: -float(cv[t]["precision"][20]))
-    written.append(_curve_plot(plt, folder / "precision.png", metrics.PRECISION_THRESHOLDS,
-                               {t: (cv[t]["precision"], cv[t]["precision"][20]) for t in by_p20},
-                               "location error threshold (px)", "precision", "Precision plot", "upper left"))
-    written.append(_curve_plot(plt, folder / "success.png", metrics.AUC_THRESHOLDS,
-                               {t: (cv[t]["success"], float(np.mean(cv[t]["success"]))) for t in order},
-                               "overlap threshold (IoU)", "success rate", "Success plot (AUC)", "lower left"))
+    if cv:
+        order = sorted(cv, key=lambda t: -float(np.mean(cv[t]["success"])))
+        by_p20 = sorted(cv, key=lambda t: -float(cv[t]["precision"][20]))
+        written.append(_curve_plot(plt, folder / "precision.png", metrics.PRECISION_THRESHOLDS,
+                                   {t: (cv[t]["precision"], cv[t]["precision"][20]) for t in by_p20},
+                                   "location error threshold (px)", "precision", "Precision plot", "upper left"))
+        written.append(_curve_plot(plt, folder / "success.png", metrics.AUC_THRESHOLDS,
+                                   {t: (cv[t]["success"], float(np.mean(cv[t]["success"]))) for t in order},
+                                   "overlap threshold (IoU)", "success rate", "Success plot (AUC)", "lower left"))
     if per_clip:
         clips = sorted({c for t in records.values() for c in t})
         for c in clips:
-            fig, ax = plt.subplots(figsize=(6.5, 3.2))
-            k = None
+            lines, k = {}, None
             for t, recs in records.items():
                 rec = recs.get(c)
                 if rec is None or rec.get("status") != "ok":
                     continue
                 ce = _per_frame(rec, "ce")
-                if ce is not None:
-                    ax.plot(np.arange(len(ce)), ce, label=t, lw=1)
+                if ce is not None and np.isfinite(ce).any():
+                    lines[t] = ce
                 k = rec.get("metrics", {}).get("sr_threshold", k)
+            if not lines:
+                continue
+            fig, ax = plt.subplots(figsize=(6.5, 3.2))
+            for t, ce in lines.items():
+                ax.plot(np.arange(len(ce)), ce, label=t, lw=1)
             if k is not None:
                 ax.axhline(k, ls="--", c="grey", lw=0.8, label="SR threshold")
             ax.set(xlabel="frame", ylabel="centre error (px)", title=c)
             ax.grid(alpha=0.3)
-            if ax.lines:
-                ax.legend(fontsize=7)
+            ax.legend(fontsize=7)
             fig.tight_layout()
-            p = folder / f"error_{c}.png"
-            fig.savefig(p, dpi=90)
+            written.append(atomic.savefig(fig, folder / f"error_{c}.png", dpi=90))
             plt.close(fig)
-            written.append(p)
+    keep = {p.name for p in written}
+    for p in folder.glob("*.png"):
+        if p.name not in keep and (p.name in ("precision.png", "success.png") or p.name.startswith("error_")):
+            p.unlink()
     return written
 
 
 def write_report(out, *, plots: bool = True, per_clip_plots: bool = True, title: str = "Evaluation",
-                 trackers=None) -> dict:
+                 trackers=None, clips=None) -> dict:
     """Gather ``out/results`` into ``out/report.json``, ``out/report.md`` and ``out/plots/``.
 
-    ``trackers``: only these result folders (default all). Returns the report.json dict.
+    ``trackers`` / ``clips``: only these result folders / clip names (default all: an earlier run
+    into ``out`` with other clips would otherwise show in the report). Returns the report.json dict.
     """
     records = collect(out)
     if trackers is not None:
         records = {t: records[t] for t in trackers if t in records}
+    if clips is not None:
+        names = set(clips)
+        records = {t: {c: r for c, r in recs.items() if c in names} for t, recs in records.items()}
     rep = summary(records)
-    _atomic_write(Path(out) / "report.json", json.dumps(_clean(rep), indent=1))
-    _atomic_write(Path(out) / "report.md", markdown(rep, title))
-    if plots and records:
+    atomic.write_text(Path(out) / "report.json", json.dumps(_clean(rep), indent=1))
+    atomic.write_text(Path(out) / "report.md", markdown(rep, title))
+    if plots:
         plot(records, Path(out) / "plots", per_clip=per_clip_plots)
     return rep

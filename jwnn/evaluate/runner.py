@@ -7,10 +7,13 @@ Layout under ``out``:
 - ``results/<tracker>/<clip>.json``: status, metrics (:func:`clip_metrics`), timing, per-frame CE /
   IoU / TE, the tracker's settings; a failed clip has ``status: "failed"`` and its error.
 
-Both files are written atomically (temporary file + rename), the JSON last, so a run that is
-interrupted leaves every clip either complete or absent; ``resume=True`` skips complete clips
-(:func:`is_complete`) and retries failed ones. A clip that fails (unreadable, tracker error) is
-recorded and the run goes on.
+Both files are written atomically (temporary file + rename, :mod:`jwnn.atomic`), the JSON last, so
+a run that is interrupted leaves every clip either complete or absent. Each record carries
+``settings_hash`` (:func:`settings_hash`: tracker name, settings, seed, retina grid);
+``resume=True`` skips clips complete with the same hash (:func:`is_complete`), retries failed ones,
+and refuses (:class:`~jwnn.errors.ResumeError`) when a complete result was made with other settings,
+unless ``force=True``, which redoes those. A clip that fails (unreadable, tracker error) is recorded
+and the run goes on.
 
 Metrics (DESIGN.md): one definition for every tracker, with the SR threshold ``k = (w0 + h0) / 4 +
 SR_RADIUS`` using the paper's R = 10 for all trackers and all settings, so SR is comparable across
@@ -19,9 +22,9 @@ compilation excluded; ``init_seconds`` is reported beside it); ``end_to_end_fps`
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
-import os
 import time
 import traceback
 from pathlib import Path
@@ -30,8 +33,9 @@ from typing import Any, Callable, Iterable, NamedTuple, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from jwnn import metrics
+from jwnn import atomic, metrics
 from jwnn.clips import Clip, load_clip
+from jwnn.errors import FrameError, ResumeError
 from jwnn.interface import as_box
 
 SR_RADIUS = 10  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
@@ -87,13 +91,6 @@ def result_paths(out, tracker: str, clip: str) -> tuple[Path, Path]:
     return d / f"{clip}.txt", d / f"{clip}.json"
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _clean(obj):
     """JSON-safe: NaN/inf -> None, numpy -> python."""
     if isinstance(obj, dict):
@@ -111,7 +108,7 @@ def _clean(obj):
 
 def write_boxes(path: Path, boxes) -> None:
     b = np.asarray(boxes, dtype=np.float64)
-    _atomic_write(path, "".join(f"{x:.4f},{y:.4f},{w:.4f},{h:.4f}\n" for x, y, w, h in b))
+    atomic.write_text(path, "".join(f"{x:.4f},{y:.4f},{w:.4f},{h:.4f}\n" for x, y, w, h in b))
 
 
 def read_boxes_file(path) -> np.ndarray:
@@ -120,27 +117,52 @@ def read_boxes_file(path) -> np.ndarray:
     return np.array([[float(v) for v in l.split(",")] for l in rows], dtype=np.float64).reshape(-1, 4)
 
 
+def _canonical(config):
+    if config is None:
+        return None
+    if hasattr(config, "to_dict"):
+        return config.to_dict()
+    if isinstance(config, dict):
+        return config
+    return repr(config)
+
+
+def settings_hash(tracker: str, config=None, seed: int = 0, grid: str = "exact") -> str:
+    """What made a result, as 16 hex digits: the tracker name, its settings (a TrackerConfig, a dict
+    or None), the seed and the retina grid (``"exact"``: each clip on its own grid, as alone)."""
+    key = {"tracker": tracker, "settings": _canonical(config), "seed": int(seed), "grid": str(grid)}
+    text = json.dumps(_clean(key), sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def write_result(out, tracker: str, clip: Clip, boxes, record: dict) -> dict:
     """Write the boxes and the JSON record (status ok) of one finished clip; returns the record."""
     txt, js = result_paths(out, tracker, clip.name)
     write_boxes(txt, boxes)
-    rec = {"tracker": tracker, "clip": clip.name, "status": "ok", "frames": len(clip), **record}
-    _atomic_write(js, json.dumps(_clean(rec), indent=1))
+    rec = {"tracker": tracker, "clip": clip.name, "status": "ok", "frames": len(clip),
+           "frames_without_truth": int((~np.asarray(clip.valid)).sum()),
+           "skipped_frames": [{"frame": i, "error": why} for i, why in clip.skipped_frames.items()], **record}
+    atomic.write_text(js, json.dumps(_clean(rec), indent=1))
     return rec
 
 
-def write_failure(out, tracker: str, clip_name: str, error: BaseException | str) -> dict:
-    """Record a failed clip (the error and its traceback) and remove any stale boxes file."""
+def write_failure(out, tracker: str, clip_name: str, error: BaseException | str,
+                  settings_hash: str | None = None) -> dict:
+    """Record a failed clip (the error, the frame when one failed, the traceback) and remove any
+    stale boxes file."""
     txt, js = result_paths(out, tracker, clip_name)
     if isinstance(error, BaseException):
         msg = f"{type(error).__name__}: {error}"
         tb = "".join(traceback.format_exception(type(error), error, error.__traceback__))
     else:
         msg, tb = str(error), ""
-    rec = {"tracker": tracker, "clip": clip_name, "status": "failed", "error": msg, "traceback": tb}
+    rec = {"tracker": tracker, "clip": clip_name, "status": "failed", "error": msg, "traceback": tb,
+           "settings_hash": settings_hash}
+    if isinstance(error, FrameError) and error.frame is not None:
+        rec["frame"] = error.frame
     if txt.exists():
         txt.unlink()
-    _atomic_write(js, json.dumps(rec, indent=1))
+    atomic.write_text(js, json.dumps(rec, indent=1))
     return rec
 
 
@@ -154,10 +176,14 @@ def read_record(out, tracker: str, clip: str) -> dict | None:
         return None
 
 
-def is_complete(out, tracker: str, clip: str, n_frames: int | None = None) -> bool:
-    """True when the clip's record says ok and its boxes file has every frame."""
+def is_complete(out, tracker: str, clip: str, n_frames: int | None = None,
+                settings_hash: str | None = None) -> bool:
+    """True when the clip's record says ok (made with ``settings_hash``, when given) and its boxes
+    file has every frame."""
     rec = read_record(out, tracker, clip)
     if rec is None or rec.get("status") != "ok":
+        return False
+    if settings_hash is not None and rec.get("settings_hash") != settings_hash:
         return False
     txt, _ = result_paths(out, tracker, clip)
     if not txt.is_file():
@@ -167,6 +193,21 @@ def is_complete(out, tracker: str, clip: str, n_frames: int | None = None) -> bo
         return len(read_boxes_file(txt)) == n
     except (OSError, ValueError):
         return False
+
+
+def check_resume(out, tracker: str, clips: Sequence[Clip], settings_hash: str, force: bool = False) -> list[str]:
+    """Clips of ``tracker`` complete in ``out`` but made with other settings than ``settings_hash``.
+
+    Raises ResumeError naming them unless ``force`` (then the caller redoes them); returns them.
+    """
+    other = [c.name for c in clips
+             if is_complete(out, tracker, c.name, len(c)) and not is_complete(out, tracker, c.name, len(c), settings_hash)]
+    if other and not force:
+        shown = ", ".join(other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")
+        raise ResumeError(
+            f"{Path(out) / RESULTS / tracker} holds results made with other settings ({shown}); resuming would "
+            "mix two configurations: use --force to redo them, --no-resume to redo every clip, or another --out")
+    return other
 
 
 # ----------------------------------------------------------------------------- one tracker, one clip
@@ -213,7 +254,8 @@ def settings_of(tracker) -> dict | None:
         return {"repr": repr(cfg)}
 
 
-def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False) -> dict:
+def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False,
+                  settings_hash: str | None = None) -> dict:
     """Track, score and write one clip; returns its record."""
     run = track_clip(tracker, clip, progress=progress)
     m = clip_metrics(run.boxes, clip, run.mi_centres)
@@ -221,7 +263,7 @@ def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False) -
     t = timing(run)
     m["fps"] = t["fps"]
     rec = {"mode": "single", "sr_radius": SR_RADIUS, "metrics": m, "timing": t,
-           "per_frame": per_frame, "settings": settings_of(tracker)}
+           "per_frame": per_frame, "settings": settings_of(tracker), "settings_hash": settings_hash}
     return write_result(out, name, clip, run.boxes, rec)
 
 
@@ -248,17 +290,23 @@ def run(
     config=None,
     seed: int = 0,
     resume: bool = True,
+    force: bool = False,
     progress: bool = True,
+    on_record: Callable[[dict], None] | None = None,
 ) -> dict[str, dict[str, dict]]:
     """Run every tracker on every clip (one at a time), writing results as each clip finishes.
 
     Args:
       trackers: names of :mod:`jwnn.evaluate.registry`, or ``(name, factory)`` pairs where
-        ``factory()`` returns a fresh tracker (one per clip).
+        ``factory()`` returns a fresh tracker (one per clip), or ``(name, factory, settings)``
+        triples (``settings`` goes into the :func:`settings_hash`).
       clips: Clip objects or paths (``load_clip``).
       out: output folder (``results/`` is created under it).
       config: settings for the registry's factories (the DRASiW TrackerConfig or dict).
-      resume: skip clips already complete in ``out``.
+      resume: skip clips already complete in ``out`` with the same settings (:func:`check_resume`
+        refuses, before anything runs, when some were made with other settings).
+      force: redo the clips made with other settings instead of refusing.
+      on_record: called with each record this run writes (ok or failed), e.g. to print a line.
 
     Returns ``{tracker: {clip: record}}`` (records of skipped clips are read back from disk).
     """
@@ -267,27 +315,37 @@ def run(
     entries = []
     for t in trackers:
         if isinstance(t, str):
-            entries.append((registry.get(t).name, lambda t=t: registry.make(t, config=config, seed=seed)))
+            name = registry.get(t).name
+            entries.append((name, lambda t=t: registry.make(t, config=config, seed=seed),
+                            settings_hash(name, config, seed)))
         else:
-            entries.append(tuple(t))
-    results: dict[str, dict[str, dict]] = {n: {} for n, _ in entries}
+            name, factory, *settings = t
+            entries.append((name, factory, settings_hash(name, settings[0] if settings else None, seed)))
+    results: dict[str, dict[str, dict]] = {n: {} for n, _, _ in entries}
+    note = on_record or (lambda rec: None)
 
     def load_failed(clip_name, e):
-        for n, _ in entries:
-            results[n][clip_name] = write_failure(out, n, clip_name, e)
+        for n, _, h in entries:
+            results[n][clip_name] = write_failure(out, n, clip_name, e, h)
+            note(results[n][clip_name])
 
     loaded = load_clips(clips, load_failed)
-    jobs = [(n, f, c) for n, f in entries for c in loaded]
+    if resume:
+        for n, _, h in entries:
+            check_resume(out, n, loaded, h, force)
+    jobs = [(n, f, h, c) for n, f, h in entries for c in loaded]
     bar = tqdm(jobs, desc="eval", unit="clip", disable=not progress)
-    for name, factory, clip in bar:
+    for name, factory, h, clip in bar:
         bar.set_postfix_str(f"{name} {clip.name}")
-        if resume and is_complete(out, name, clip.name, len(clip)):
+        if resume and is_complete(out, name, clip.name, len(clip), h):
             results[name][clip.name] = read_record(out, name, clip.name)
             continue
         try:
-            results[name][clip.name] = evaluate_clip(out, name, factory(), clip, progress=progress)
+            results[name][clip.name] = evaluate_clip(out, name, factory(), clip, progress=progress,
+                                                     settings_hash=h)
         except KeyboardInterrupt:
             raise
         except Exception as e:  # noqa: BLE001 - recorded, the rest go on
-            results[name][clip.name] = write_failure(out, name, clip.name, e)
+            results[name][clip.name] = write_failure(out, name, clip.name, e, h)
+        note(results[name][clip.name])
     return results

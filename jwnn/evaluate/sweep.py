@@ -17,6 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
+from jwnn import atomic
 from jwnn.evaluate import batch, runner
 from jwnn.track import TrackerConfig
 
@@ -119,8 +120,9 @@ def best(records: dict[str, dict[str, dict]], criterion: str = "auc") -> dict:
 
 
 def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, list], *,
-              grid_mode="exact", criterion: str = "auc", resume: bool = True, devices=None,
-              lanes: int | None = None, progress: bool = True, distributed: bool = False, prefix: str = "drasiw") -> dict:
+              grid_mode="exact", criterion: str = "auc", resume: bool = True, force: bool = False,
+              devices=None, lanes: int | None = None, progress: bool = True, distributed: bool = False,
+              prefix: str = "drasiw", on_record=None) -> dict:
     """Evaluate every setting of ``grid`` over ``clips`` in one lockstep batched run; write
     ``sweep.json`` / ``sweep.md`` into ``out`` and return the :func:`best` summary (plus settings)."""
     base = base or TrackerConfig()
@@ -133,13 +135,13 @@ def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, 
         for n, _ in named:
             runner.write_failure(out, n, cn, e)
     groups = [g for n, cfg in named for g in batch.plan_groups(loaded, cfg, name=n, grid=grid_mode)]
-    records = batch.evaluate_groups(out, loaded, groups, resume=resume, devices=devices, lanes=lanes,
-                                    progress=progress)
+    records = batch.evaluate_groups(out, loaded, groups, resume=resume, force=force, devices=devices,
+                                    lanes=lanes, progress=progress, on_record=on_record)
     res = best(records, criterion)
     res["settings"] = {n: cfg.to_dict() for n, cfg in named}
     res["grid"] = grid
-    runner._atomic_write(Path(out) / "sweep.json", json.dumps(runner._clean(res), indent=1))
-    runner._atomic_write(Path(out) / "sweep.md", sweep_markdown(res))
+    atomic.write_text(Path(out) / "sweep.json", json.dumps(runner._clean(res), indent=1))
+    atomic.write_text(Path(out) / "sweep.md", sweep_markdown(res))
     return res
 
 
