@@ -16,6 +16,7 @@ from jwnn.clips import (
     load_video,
     read_boxes,
 )
+from jwnn.errors import FrameError, NeedsBoxError
 
 
 def _write_frames(folder: Path, n=5, size=(32, 24), ext=".png", start=1):
@@ -95,12 +96,17 @@ def test_load_otb_delimiters(tmp_path, delim):
     assert f[3, 4].tolist() == [30, 0, 200]
 
 
-def test_unparseable_rows_are_invalid(tmp_path):
-    rows = ["2,3,10,8", "oops", "NaN,NaN,NaN,NaN", "", "4,3,10", "5,3,10,8"]
-    d = _otb(tmp_path, n=6, rows=rows)
-    c = load_otb(d)
+def test_nan_and_empty_rows_are_invalid_and_bad_rows_are_errors(tmp_path):
+    rows = ["2,3,10,8", "NaN,NaN,NaN,NaN", "", "4,3,inf,8", "4,3,-1,8", "5,3,10,8"]
+    c = load_otb(_otb(tmp_path, n=6, rows=rows))
     assert c.valid.tolist() == [True, False, False, False, False, True]
-    assert np.isnan(c.boxes[1]).all()
+    assert np.isnan(c.boxes[1]).all() and np.isnan(c.boxes[2]).all()
+    for k, (row, what) in enumerate([("oops", r"line 2: 'oops' is not a number"),
+                                     ("4,3,10", r"line 2: 3 numbers; a row is 4"),
+                                     ("hello world", r"line 2: 'hello' is not a number")]):
+        d = _otb(tmp_path / f"bad{k}", n=3, rows=["2,3,10,8", row, "5,3,10,8"])
+        with pytest.raises(ClipError, match=rf"groundtruth_rect\.txt, {what}"):
+            load_otb(d)
 
 
 def test_polygon_rows_become_hulls(tmp_path):
@@ -155,7 +161,7 @@ def test_missing_and_empty(tmp_path):
         load_clip(tmp_path / "empty")
     d = tmp_path / "nogt"
     _write_frames(d, 3)
-    with pytest.raises(ClipError, match="give a first box"):
+    with pytest.raises(NeedsBoxError, match="no ground truth .* and no first box"):
         load_clip(d)
 
 
@@ -217,7 +223,7 @@ def test_video(tmp_path):
     assert len(c2) == n and len(c2.load_all()) == n
     (tmp_path / "v.txt").write_text("\n".join(["2,2,10,10"] * n))
     assert load_clip(path).valid.all()
-    with pytest.raises(ClipError, match="give a first box"):
+    with pytest.raises(NeedsBoxError, match="no ground truth .* and no first box"):
         load_video(path)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jwnn.clips.clip import Clip
+from jwnn.errors import ClipError
 from jwnn.track import TrackerConfig
 from jwnn.track.follow import _events, camera_size, follow
 
@@ -148,7 +149,7 @@ def test_follow_command_default_clip_and_errors(tmp_path, capsys):
     rep = json.loads((tmp_path / "d" / "metrics.json").read_text())
     assert rep["clip"].startswith("dough") and rep["frames"] == 40 and rep["eps"] == 1.0
     bad = _parser().parse_args(["follow", str(tmp_path / "nowhere"), "--quiet"])
-    with pytest.raises(SystemExit, match="jwnn follow"):
+    with pytest.raises(ClipError, match="does not exist"):
         bad.func(bad)
     with pytest.raises(SystemExit):
         _parser().parse_args(["follow", "default", "--camera", "1,2,3"])

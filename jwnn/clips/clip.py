@@ -309,8 +309,9 @@ class Clip:
                 f"clip {self.name!r}: the first box {b.tolist()} is invalid or empty "
                 "(needs four finite numbers with w > 0 and h > 0)"
             )
+        shape = self.frame_shape  # decodes frame 0: its FrameError goes up as it is
         try:
-            check_box_in_frame(b, self.frame_shape)
+            check_box_in_frame(b, shape)
         except ValueError as e:
             raise ClipError(f"clip {self.name!r}: first box: {e}") from e
 
