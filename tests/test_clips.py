@@ -261,3 +261,80 @@ def test_read_boxes_roundtrip(tmp_path_factory, rows, delims):
     lines = [delims[i % len(delims)].join(repr(float(v)) for v in r) for i, r in enumerate(rows)]
     f.write_text("\n".join(lines) + "\n\n")
     np.testing.assert_array_equal(read_boxes(f), np.array(rows, dtype=np.float64))
+
+
+# ----------------------------------------------------------------------------- property: bad ground truth
+_token = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.sampled_from(["nan", "NaN", "inf", "-inf", "1e400", "-1e400", "0", "-3", "1e308", "hello", "x", "--", "1,2"]),
+)
+_line = st.tuples(st.lists(_token, min_size=0, max_size=9), st.sampled_from([",", "\t", " ", ";", ", "]))
+
+
+def _meaning(fields):
+    """The documented meaning of one line: None (no truth), a [4] row, or 'error'."""
+    fields = [f for g in fields for f in g.replace(";", ",").replace(" ", ",").replace("\t", ",").split(",") if f]
+    if not fields:
+        return None
+    try:
+        vals = [float(f) for f in fields]
+    except ValueError:
+        return "error"
+    if len(vals) == 4:
+        return vals
+    if len(vals) == 8:
+        xs, ys = np.array(vals[0::2]), np.array(vals[1::2])
+        with np.errstate(invalid="ignore"):
+            return [xs.min(), ys.min(), xs.max() - xs.min(), ys.max() - ys.min()]
+    return "error"
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(_line, min_size=0, max_size=8), st.integers(0, 2))
+def test_read_boxes_accepts_with_the_documented_meaning_or_raises_clip_error(tmp_path_factory, lines, blank_tail):
+    f = tmp_path_factory.mktemp("gt") / "g.txt"
+    texts = [sep.join(tokens) for tokens, sep in lines]
+    f.write_text("\n".join(texts) + "\n" * blank_tail)
+    kept = list(texts)
+    while kept and not kept[-1].strip():
+        kept.pop()
+    meanings = [_meaning([t]) for t in kept]
+    try:
+        boxes = read_boxes(f)
+    except ClipError as e:
+        bad = next(i for i, m in enumerate(meanings) if isinstance(m, str))
+        assert f"line {bad + 1}:" in str(e) and str(f) in str(e)
+        return
+    assert not any(isinstance(m, str) for m in meanings)
+    assert boxes.shape == (len(kept), 4) and boxes.dtype == np.float64
+    for row, m in zip(boxes, meanings):
+        np.testing.assert_array_equal(row, np.full(4, np.nan) if m is None else np.array(m, np.float64))
+
+
+@pytest.fixture(scope="module")
+def frames_folder(tmp_path_factory):
+    d = tmp_path_factory.mktemp("frames")
+    _write_frames(d, n=3)
+    return d
+
+
+_coord = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -1.0, 1e300, 5.0, 31.0]))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.tuples(_coord, _coord, _coord, _coord))
+def test_first_box_is_a_clip_or_a_clip_error(frames_folder, box):
+    from jwnn.cli import parse_box
+
+    try:
+        clip = load_frames(frames_folder, box)
+    except ClipError:
+        ok = False
+    else:
+        ok = True
+        assert clip.valid[0] and np.array_equal(clip.first_box, np.array(box, np.float64))
+    x, y, w, h = box
+    with np.errstate(over="ignore"):
+        inside = bool(np.all(np.isfinite(box)) and w > 0 and h > 0 and x < 32 and y < 24 and x + w > 0 and y + h > 0)
+    assert ok == inside  # accepted exactly when finite, not empty and overlapping the 32 x 24 frame
+    assert parse_box(",".join(repr(v) for v in box)) == tuple(float(v) for v in box) or np.isnan(box).any()
