@@ -338,3 +338,31 @@ def test_first_box_is_a_clip_or_a_clip_error(frames_folder, box):
         inside = bool(np.all(np.isfinite(box)) and w > 0 and h > 0 and x < 32 and y < 24 and x + w > 0 and y + h > 0)
     assert ok == inside  # accepted exactly when finite, not empty and overlapping the 32 x 24 frame
     assert parse_box(",".join(repr(v) for v in box)) == tuple(float(v) for v in box) or np.isnan(box).any()
+
+
+# ----------------------------------------------------------------------------- damaged frames
+def test_cut_frames_are_detected_and_can_be_skipped(tmp_path):
+    d = _otb(tmp_path, n=6)
+    files = sorted((d / "img").iterdir())
+    data = files[2].read_bytes()
+    files[2].write_bytes(data[: len(data) // 2])  # a PNG cut short
+    files[4].write_bytes(b"")
+    c = load_otb(d)
+    with pytest.raises(FrameError, match=r"frame 2: unreadable frame: .*0003\.png \(truncated PNG") as e:
+        c.frame(2)
+    assert e.value.frame == 2
+    with pytest.raises(FrameError, match="0 bytes"):
+        c.frame(4)
+    with pytest.raises(FrameError, match="frame 2"):
+        c.check()  # the first bad frame
+    c.skip_bad_frames = True
+    assert np.array_equal(c.frame(2), c.frame(1)) and np.array_equal(c.frame(4), c.frame(3))
+    assert list(c.skipped_frames) == [2, 4] and "truncated PNG" in c.skipped_frames[2]
+    assert c.subclip(0, 5).skip_bad_frames
+    jpg = tmp_path / "f.jpg"
+    cv2.imwrite(str(jpg), np.zeros((8, 8, 3), np.uint8))
+    whole = jpg.read_bytes()
+    from jwnn.clips.clip import image_damage
+
+    assert image_damage(whole) is None and image_damage(whole + b"\0\0") is None
+    assert "truncated JPEG" in image_damage(whole[:-2])

@@ -9,6 +9,7 @@ import pytest
 from jwnn import metrics
 from jwnn.clips import Clip, make_dough_clip
 from jwnn.evaluate import adapters, batch, registry, report, runner
+from jwnn.errors import ResumeError
 from jwnn.evaluate.adapters import OpenCVAdapter, ReplayTracker
 from jwnn.track import TrackerConfig
 
@@ -151,6 +152,29 @@ def test_resume_after_interruption(tmp_path):
     assert all(res["rep"][c.name]["metrics"]["precision20"] == 1.0 for c in clips)
 
 
+def test_resume_refuses_results_made_with_other_settings(tmp_path):
+    clips = [make_dough_clip(seed=s, n_frames=20, size=(96, 80), dough_size=24,
+                             phases=(("translation", 1), ("extension", 1))) for s in range(2)]
+    boxes = {c.name: c.boxes for c in clips}
+    a, b = {"k": 1}, {"k": 2}
+    assert runner.settings_hash("rep", a) == runner.settings_hash("rep", dict(a))
+    assert len({runner.settings_hash("rep", a), runner.settings_hash("rep", b), runner.settings_hash("x", a),
+                runner.settings_hash("rep", a, seed=1), runner.settings_hash("rep", a, grid="median")}) == 5
+    runner.run([("rep", Counting(boxes), a)], clips[:1], tmp_path, progress=False)
+    rec = runner.read_record(tmp_path, "rep", clips[0].name)
+    assert rec["settings_hash"] == runner.settings_hash("rep", a)
+    again = Counting({clips[1].name: boxes[clips[1].name]})
+    runner.run([("rep", again, a)], clips, tmp_path, progress=False)  # same settings: resumes
+    assert again.seen == [clips[1].name]
+    with pytest.raises(ResumeError, match=rf"other settings \({clips[0].name}, {clips[1].name}\).*--force"):
+        runner.run([("rep", Counting(boxes), b)], clips, tmp_path, progress=False)
+    assert runner.read_record(tmp_path, "rep", clips[0].name) == rec  # nothing was touched
+    forced = Counting(boxes)
+    runner.run([("rep", forced, b)], clips, tmp_path, progress=False, force=True)
+    assert forced.seen == [c.name for c in clips]
+    assert runner.read_record(tmp_path, "rep", clips[0].name)["settings_hash"] == runner.settings_hash("rep", b)
+
+
 class BadFrames:
     """A frame source whose frame ``bad`` raises like an unreadable file."""
 
@@ -175,8 +199,9 @@ def test_bad_clips_are_recorded_and_the_rest_complete(clip, tmp_path):
     midway = Clip("midway", BadFrames(frames, 7), clip.boxes)
     res = runner.run([("rep", lambda: ReplayTracker(clip.boxes))], [broken, midway, clip], tmp_path / "out",
                      progress=False)
-    assert res["rep"]["broken"]["status"] == "failed" and "ClipError" in res["rep"]["broken"]["error"]
+    assert res["rep"]["broken"]["status"] == "failed" and "FrameError" in res["rep"]["broken"]["error"]
     assert res["rep"]["midway"]["status"] == "failed" and "frame 7" in res["rep"]["midway"]["error"]
+    assert res["rep"]["midway"]["frame"] == 7
     assert res["rep"][clip.name]["status"] == "ok"
     rep = report.write_report(tmp_path / "out", per_clip_plots=False)
     assert "error" in rep["rep"]["broken"] and rep["rep"]["_overall"]["failed"] == 2
