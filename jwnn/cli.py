@@ -1,9 +1,9 @@
 """The ``jwnn`` command line: ``demo``, ``track``, ``eval`` and ``follow``.
 
 Every sub-command runs under one handler (:func:`run`): a user error (:class:`jwnn.errors.JwnnError`,
-or a bad argument) prints one line ``jwnn <subcommand>: <what is wrong and what to do>`` on stderr and
-exits 2; jwnn's warnings print as one line each; anything else is a bug and keeps its traceback
-(exit 1).
+a bad argument, or an OSError about a path, e.g. an output folder that cannot be written) prints
+one line ``jwnn <subcommand>: <what is wrong and what to do>`` on stderr and exits 2; jwnn's
+warnings print as one line each; anything else is a bug and keeps its traceback (exit 1).
 """
 from __future__ import annotations
 
@@ -210,6 +210,7 @@ def _print_summary(done: dict) -> None:
 def _track_and_write(clip, config, args, out: Path) -> int:
     from jwnn.track import track
 
+    out.mkdir(parents=True, exist_ok=True)  # a folder that cannot be made fails before the tracking
     result = track(clip, config, progress=progress_wanted(args))
     _print_summary(write_outputs(clip, result, out, video=not args.no_video))
     if result.failure is not None:
@@ -289,6 +290,12 @@ def _one_line_warnings(prog: str):
     return show
 
 
+def _user_error(prog: str, message: str) -> int:
+    sys.stdout.flush()
+    print(f"{prog}: {' '.join(message.split())}", file=sys.stderr)
+    return 2
+
+
 def run(parser: argparse.ArgumentParser, argv=None) -> int:
     """Parse ``argv`` and run the chosen sub-command under the one error handler (module doc)."""
     args = parser.parse_args(argv)
@@ -298,9 +305,11 @@ def run(parser: argparse.ArgumentParser, argv=None) -> int:
         try:
             return args.func(args)
         except JwnnError as e:
-            sys.stdout.flush()
-            print(f"{prog}: {' '.join(str(e).split())}", file=sys.stderr)
-            return 2
+            return _user_error(prog, str(e))
+        except OSError as e:
+            if e.filename is None:  # not about a path the user gave: a bug, keep the traceback
+                raise
+            return _user_error(prog, f"cannot use {e.filename}: {e.strerror or e}")
         except KeyboardInterrupt:
             sys.stdout.flush()
             print(f"{prog}: interrupted", file=sys.stderr)

@@ -162,6 +162,19 @@ def test_bad_settings_name_the_subcommand(otb, capfd, tmp_path):
     one_line(capfd.readouterr().err, "track", "argument --box", "4 numbers")
 
 
+def test_paths_that_cannot_be_used(tmp_path, capfd):
+    (tmp_path / "file").write_text("")
+    rc, stdout, err = run_cli(capfd, "demo", "--frames", "30", "--out", tmp_path / "file" / "out", *SET)
+    assert rc == 2 and "tracked" not in stdout  # fails before tracking
+    one_line(err, "demo", "cannot use", "Not a directory")
+    rc, _, err = run_cli(capfd, "eval", "--clips", tmp_path, "--out", tmp_path / "e", "--config", tmp_path / "no.json")
+    assert rc == 2
+    one_line(err, "eval", "no.json", "No such file")
+    rc, _, err = run_cli(capfd, "eval", "--clips", tmp_path / "nowhere", "--out", tmp_path / "e")
+    assert rc == 2
+    one_line(err, "eval", "--clips", "does not exist")
+
+
 def test_rerun_removes_stale_outputs(otb, tmp_path, capfd):
     out = tmp_path / "out"
     assert run_cli(capfd, "track", otb, "--out", out, *SET)[0] == 0
