@@ -76,12 +76,12 @@ def main():
                                    prefix="sweep-median"))
 
     phase("2", "sweep", do_sweep)
-    phase("3", "drasiw", lambda: runner.run([("drasiw", lambda: DrasiwAdapter(base))], clips, out,
+    phase("3", "drasiw", lambda: runner.run([("drasiw", lambda: DrasiwAdapter(base), base)], clips, out,
                                             progress=progress))
     if res.get("overall"):
         best_cfg = TrackerConfig.from_dict(res["settings"][res["overall"]])
         log["best_setting"] = {"name": res["overall"], "config": best_cfg.to_dict()}
-        phase("5", "drasiw-best", lambda: runner.run([("drasiw-best", lambda: DrasiwAdapter(best_cfg))],
+        phase("5", "drasiw-best", lambda: runner.run([("drasiw-best", lambda: DrasiwAdapter(best_cfg), best_cfg)],
                                                      clips, out, progress=progress))
         if "2" not in skip:
             names.append(res["overall"])  # the best setting on the common grid, as swept
