@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn import ram
+from jwnn import atomic, ram
 from jwnn.encode.codes import thermometer
 from jwnn.mapping import make_mapping
 
@@ -149,7 +149,7 @@ class DRASiWClassifier:
         self._check_fitted()
         path = Path(path)
         meta = dict(format=FORMAT, version=VERSION, params=self.get_params(), retina=self.mapping_.size)
-        with open(path, "wb") as f:
+        with atomic.replacing(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, meta=np.array(json.dumps(meta)), counters=np.asarray(self.counters_),
                      classes=self.classes_)
         return path

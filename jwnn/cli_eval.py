@@ -236,8 +236,12 @@ def run_eval(args) -> int:
     print(f"\nreport: {out / 'report.md'}")
     fails = report.failures(rep)
     done = sum(rep[t]["_overall"]["clips"] for t in rep)
-    if fails:
-        print(f"\nfailed: {len(fails)} of {len(fails) + done} (tracker, clip) pairs")
+    not_run = {n: why for n, why in missing.items() if why is not None}
+    if fails or not_run:
+        print(f"\nfailed: {len(fails)} of {len(fails) + done} (tracker, clip) pairs"
+              + (f"; {len(not_run)} trackers not run" if not_run else ""))
+        for n, why in not_run.items():
+            print(f"  {n}: not run: {_first_line(why)}")
         for t, c, e in fails:
             print(f"  {t} / {c}: {_first_line(e)}")
     if done == 0:

@@ -208,7 +208,8 @@ def test_eval_failures_exit_codes_and_resume_settings(otb_master, tmp_path, capf
     rc, stdout, err = run_cli(capfd, "eval", "--clips", clips, "--trackers", "drasiw,absent", "--out", out, *CONFIG)
     assert rc == 0 and err.strip() == "jwnn eval: skipping absent: it is not installed here"
     assert "drasiw / good: ok" in stdout
-    assert stdout.rstrip().splitlines()[-2].startswith("failed: 1 of 2")
+    assert stdout.rstrip().splitlines()[-3:-1] == ["failed: 1 of 2 (tracker, clip) pairs; 1 trackers not run",
+                                                   "  absent: not run: it is not installed here"]
     assert stdout.rstrip().splitlines()[-1].startswith("  drasiw / broken: FrameError")
     assert {p.name for p in (out / "plots").iterdir()} == {"precision.png", "success.png", "error_good.png"}
     rec = json.loads((out / "results" / "drasiw" / "good.json").read_text())
