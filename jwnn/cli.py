@@ -132,9 +132,10 @@ def write_table(path: Path, rows, fmt: str) -> Path:
     return atomic.write_text(path, buf.getvalue())
 
 
-def frame_report(clip) -> dict:
-    """What the outputs say about the clip's frames: those without truth, those skipped as bad."""
-    return {"frames_without_truth": int((~np.asarray(clip.valid)).sum()),
+def frame_report(clip, frames: int | None = None) -> dict:
+    """What the outputs say about the clip's first ``frames`` frames (default all): those without
+    truth, those skipped as bad."""
+    return {"frames_without_truth": int((~np.asarray(clip.valid)[:frames]).sum()),
             "skipped_frames": [{"frame": i, "error": why} for i, why in clip.skipped_frames.items()]}
 
 
@@ -158,7 +159,7 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
     has_truth = bool(np.asarray(clip.valid)[1:].any()) if len(clip) > 1 else False
     report = {"clip": clip.name, "frames": len(clip), "retina": list(result.retina),
               "config": result.config.to_dict(), "compile_seconds": result.compile_seconds,
-              "fps": result.fps, "end_to_end_fps": result.end_to_end_fps, **frame_report(full)}
+              "fps": result.fps, "end_to_end_fps": result.end_to_end_fps, **frame_report(full, len(clip))}
     if result.failure is not None:
         report["failure"] = dict(result.failure, clip_frames=len(full))
     if has_truth:

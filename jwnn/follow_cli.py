@@ -10,12 +10,13 @@ cannot be read stops the follower with its error (``--skip-bad-frames`` replaces
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from jwnn import atomic
-from jwnn.errors import SettingsError
+from jwnn.errors import FrameError, SettingsError
 
 FOLLOW_OUTPUTS = ("metrics.json", "camera.txt", "boxes.txt", "pointing_error.png")
 
@@ -57,8 +58,10 @@ def write_follow_outputs(clip, result, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     write_table(out / "camera.txt", result.camera, "%.0f")
     write_table(out / "boxes.txt", result.boxes, "%.2f")
-    report = {"clip": clip.name, "frames": len(clip), "eps": result.eps, "camera": list(result.camera_size),
-              "config": result.config.to_dict(), "metrics": result.metrics, **frame_report(clip)}
+    report = {"clip": clip.name, "frames": len(result.boxes), "eps": result.eps, "camera": list(result.camera_size),
+              "config": result.config.to_dict(), "metrics": result.metrics, **frame_report(clip, len(result.boxes))}
+    if result.failure is not None:
+        report["failure"] = dict(result.failure, clip_frames=len(clip))
     atomic.write_text(out / "metrics.json", json.dumps(report, indent=2, default=float))
     series = {"pointing error (prediction window)": result.pointing_error}
     if np.any(np.isfinite(result.target_offset)):
@@ -97,11 +100,15 @@ def cmd_follow(args) -> int:
         raise SettingsError(str(e)) from None
     out = Path(args.out) if args.out else Path("runs") / f"follow_{clip.name}"
     paths = write_follow_outputs(clip, result, out)
-    print(f"followed {clip.name}: {len(clip)} frames, camera {result.camera_size[0]}x{result.camera_size[1]} px, "
+    print(f"followed {clip.name}: {len(result.boxes)} frames, camera {result.camera_size[0]}x{result.camera_size[1]} px, "
           f"eps {result.eps:g}, filter {config.filter}, policy {config.policy}")
     print(format_follow(result))
     for name, path in paths.items():
         print(f"  {name:8s} {path}")
+    if result.failure is not None:
+        sys.stdout.flush()
+        raise FrameError(f"{result.failure['error']}; wrote the {len(result.boxes)} frames before it to {out} "
+                         "(--skip-bad-frames skips bad frames)", frame=result.failure["frame"])
     return 0
 
 

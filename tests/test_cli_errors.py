@@ -85,6 +85,18 @@ def test_bad_frame_mid_clip_keeps_what_was_tracked(otb, tmp_path, capfd, damage)
     assert "tracked dough: 11 frames" in stdout
 
 
+def test_follow_keeps_what_was_followed(otb, tmp_path, capfd):
+    cut(otb / "img" / "0015.jpg", 900)
+    out = tmp_path / "out"
+    rc, stdout, err = run_cli(capfd, "follow", otb, "--out", out, "--camera", "0.6", *SET)
+    assert rc == 2
+    one_line(err, "follow", "frame 14", "0015.jpg", "truncated JPEG", "wrote the 14 frames")
+    rep = json.loads((out / "metrics.json").read_text())
+    assert rep["frames"] == 14 and rep["failure"]["frame"] == 14 and rep["metrics"]["frames"] == 14
+    assert np.loadtxt(out / "camera.txt", delimiter=",").shape == (14, 4)
+    assert "followed dough: 14 frames" in stdout
+
+
 def test_skip_bad_frames_skips_and_counts(otb, tmp_path, capfd):
     cut(otb / "img" / "0012.jpg", 500)
     (otb / "img" / "0020.jpg").write_bytes(b"")

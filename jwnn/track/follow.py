@@ -41,6 +41,7 @@ from tqdm.auto import tqdm
 
 from jwnn import metrics
 from jwnn.clips.clip import Clip
+from jwnn.errors import FrameError
 from jwnn.track.config import TrackerConfig
 from jwnn.track.servo import servo, shift_to_ij, window_velocity
 from jwnn.track.tracker import start
@@ -67,6 +68,7 @@ class FollowResult(NamedTuple):
     config: TrackerConfig
     eps: float
     camera_size: tuple  # (w, h) pixels actually used
+    failure: dict | None = None  # {"frame": i, "error": message} when frame i could not be read
 
 
 def camera_size(frame_shape, box, camera=DEFAULT_CAMERA, margin: float = 0.0) -> tuple[int, int]:
@@ -120,6 +122,9 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     camera: camera window as a fraction (0, 1] of each frame side or ``(w, h)`` pixels (grown to hold
         the first box plus the search margin).
     eps: servo gain >= 0 (0: fixed camera).
+
+    A frame after frame 0 that cannot be read (:class:`~jwnn.errors.FrameError`) ends the run there:
+    the result covers the frames before it and ``failure = {"frame": i, "error": ...}``.
     """
     config = config or TrackerConfig()
     try:
@@ -153,11 +158,16 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     cell = np.asarray(state.size, np.float64) / np.array(trk.retina, np.float64)  # (cy, cx) px per cell
     step_px = cell * config.stride
     bar = tqdm(range(1, T), desc=f"follow {clip.name}", unit="frame", disable=not progress, leave=False)
+    failure = None
     for i in bar:
         want = p + np.asarray(window_velocity(v, omega), np.float64)
         p = _clamp_camera(want, size, frame_hw)
+        try:
+            img, off = crop(i, p)
+        except FrameError as e:
+            failure = {"frame": i, "error": str(e)}
+            break
         border.append(bool(np.any(p != want)))
-        img, off = crop(i, p)
         t0 = time.perf_counter()
         state, o = trk.step(state, img)
         o = jax.tree_util.tree_map(np.asarray, o)
@@ -170,6 +180,10 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
         mis.append(o.mi_centre)
         resp.append(float(o.response))
         vel.append(np.array([v, omega], np.float64))
+    bar.close()
+    if failure is not None:
+        T = len(cam)
+        clip = clip.subclip(0, T, name=clip.name)
     cam = np.stack(cam).astype(np.float64)  # [T, 4]
     local = np.stack(boxes).astype(np.float64)  # [T, 4] in camera coordinates
     boxes_f = local + np.c_[cam[:, :2], np.zeros((T, 2))]
@@ -177,7 +191,7 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     if T > 2:  # init and the first step include compilation: count them as a typical step
         secs[0] = secs[1] = float(np.median(secs[2:]))
     return _result(clip, config, eps, size, cam, boxes_f, mis_f, np.stack(vel), np.array(resp), np.array(secs),
-                   margin_px, np.array(border))
+                   margin_px, np.array(border))._replace(failure=failure)
 
 
 def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px, border) -> FollowResult:
