@@ -215,10 +215,14 @@ def _track_and_write(clip, config, args, out: Path) -> int:
     result = track(clip, config, progress=progress_wanted(args))
     _print_summary(write_outputs(clip, result, out, video=not args.no_video))
     if result.failure is not None:
-        sys.stdout.flush()
-        raise FrameError(f"{result.failure['error']}; wrote the {result.frames} frames before it to {out} "
-                         "(--skip-bad-frames skips bad frames)", frame=result.failure["frame"])
+        raise stopped_at(result.failure, result.frames, out)
     return 0
+
+
+def stopped_at(failure: dict, frames: int, out: Path) -> FrameError:
+    """The user error of a run that stopped at a bad frame after writing the ``frames`` before it."""
+    return FrameError(f"{failure['error']}; wrote the {frames} frames before it to {out} "
+                      "(--skip-bad-frames skips bad frames)", frame=failure["frame"])
 
 
 def cmd_demo(args) -> int:

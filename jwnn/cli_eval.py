@@ -24,7 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-from jwnn.errors import ClipError, JwnnError, NeedsBoxError, ResumeError, SettingsError
+from jwnn.errors import ClipError, JwnnError, NeedsBoxError, SettingsError
 
 
 def _config(items):
@@ -200,10 +200,7 @@ def run_eval(args) -> int:
         other = sorted({(name, c) for name, h, cs in _plans(runnable, clips, config, grid, grid_spec, args)
                         for c in runner.check_resume(out, name, cs, h, force=True)})
         if other:
-            shown = ", ".join(f"{n}/{c}" for n, c in other[:4]) + (f" and {len(other) - 4} more" if len(other) > 4 else "")
-            raise ResumeError(f"{out / runner.RESULTS} holds results made with other settings ({shown}); resuming "
-                              "would mix two configurations: use --force to redo them, --no-resume to redo every "
-                              "clip, or another --out")
+            raise runner.resume_error(out, other)
     names = [s.name for s in runnable] + [n for n, _ in (sweep.settings(config, grid_spec) if grid_spec else [])]
     for name in names:
         for cn, e in load_errors.items():

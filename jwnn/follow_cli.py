@@ -10,13 +10,12 @@ cannot be read stops the follower with its error (``--skip-bad-frames`` replaces
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from jwnn import atomic
-from jwnn.errors import FrameError, SettingsError
+from jwnn.errors import SettingsError
 
 FOLLOW_OUTPUTS = ("metrics.json", "camera.txt", "boxes.txt", "pointing_error.png")
 
@@ -86,7 +85,7 @@ def format_follow(result) -> str:
 
 
 def cmd_follow(args) -> int:
-    from jwnn.cli import make_config, progress_wanted
+    from jwnn.cli import make_config, progress_wanted, stopped_at
     from jwnn.errors import JwnnError
     from jwnn.track.follow import follow
 
@@ -100,15 +99,14 @@ def cmd_follow(args) -> int:
         raise SettingsError(str(e)) from None
     out = Path(args.out) if args.out else Path("runs") / f"follow_{clip.name}"
     paths = write_follow_outputs(clip, result, out)
-    print(f"followed {clip.name}: {len(result.boxes)} frames, camera {result.camera_size[0]}x{result.camera_size[1]} px, "
+    print(f"followed {clip.name}: {len(result.boxes)} frames, "
+          f"camera {result.camera_size[0]}x{result.camera_size[1]} px, "
           f"eps {result.eps:g}, filter {config.filter}, policy {config.policy}")
     print(format_follow(result))
     for name, path in paths.items():
         print(f"  {name:8s} {path}")
     if result.failure is not None:
-        sys.stdout.flush()
-        raise FrameError(f"{result.failure['error']}; wrote the {len(result.boxes)} frames before it to {out} "
-                         "(--skip-bad-frames skips bad frames)", frame=result.failure["frame"])
+        raise stopped_at(result.failure, len(result.boxes), out)
     return 0
 
 

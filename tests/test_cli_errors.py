@@ -129,7 +129,8 @@ def test_empty_folder_and_frames_without_truth(tmp_path, capfd):
         rc, _, err = run_cli(capfd, command, frames, "--out", tmp_path / "o")
         assert rc == 2
         one_line(err, command, f"{T} frames but no ground truth", "--box x,y,w,h")
-    rc, stdout, err = run_cli(capfd, "eval", "--clips", frames, "--trackers", "drasiw", "--out", tmp_path / "e", *CONFIG)
+    rc, stdout, err = run_cli(capfd, "eval", "--clips", frames, "--trackers", "drasiw", "--out", tmp_path / "e",
+                              *CONFIG)
     assert rc == 2
     one_line(err, "eval", "no (tracker, clip) pair succeeded")
     rep = json.loads((tmp_path / "e" / "report.json").read_text())

@@ -166,7 +166,7 @@ def test_resume_refuses_results_made_with_other_settings(tmp_path):
     again = Counting({clips[1].name: boxes[clips[1].name]})
     runner.run([("rep", again, a)], clips, tmp_path, progress=False)  # same settings: resumes
     assert again.seen == [clips[1].name]
-    with pytest.raises(ResumeError, match=rf"other settings \({clips[0].name}, {clips[1].name}\).*--force"):
+    with pytest.raises(ResumeError, match=rf"other settings \(rep/{clips[0].name}, rep/{clips[1].name}\).*--force"):
         runner.run([("rep", Counting(boxes), b)], clips, tmp_path, progress=False)
     assert runner.read_record(tmp_path, "rep", clips[0].name) == rec  # nothing was touched
     forced = Counting(boxes)

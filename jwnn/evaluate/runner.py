@@ -198,16 +198,21 @@ def is_complete(out, tracker: str, clip: str, n_frames: int | None = None,
 def check_resume(out, tracker: str, clips: Sequence[Clip], settings_hash: str, force: bool = False) -> list[str]:
     """Clips of ``tracker`` complete in ``out`` but made with other settings than ``settings_hash``.
 
-    Raises ResumeError naming them unless ``force`` (then the caller redoes them); returns them.
+    Raises :func:`resume_error` naming them unless ``force`` (then the caller redoes them); returns them.
     """
-    other = [c.name for c in clips
-             if is_complete(out, tracker, c.name, len(c)) and not is_complete(out, tracker, c.name, len(c), settings_hash)]
+    other = [c.name for c in clips if is_complete(out, tracker, c.name, len(c))
+             and not is_complete(out, tracker, c.name, len(c), settings_hash)]
     if other and not force:
-        shown = ", ".join(other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")
-        raise ResumeError(
-            f"{Path(out) / RESULTS / tracker} holds results made with other settings ({shown}); resuming would "
-            "mix two configurations: use --force to redo them, --no-resume to redo every clip, or another --out")
+        raise resume_error(out, [(tracker, c) for c in other])
     return other
+
+
+def resume_error(out, pairs: Sequence[tuple[str, str]]) -> ResumeError:
+    """The refusal to resume over ``(tracker, clip)`` results made with other settings."""
+    shown = ", ".join(f"{t}/{c}" for t, c in pairs[:4]) + (f" and {len(pairs) - 4} more" if len(pairs) > 4 else "")
+    return ResumeError(f"{Path(out) / RESULTS} holds results made with other settings ({shown}); resuming would "
+                       "mix two configurations: use --force to redo them, --no-resume to redo every clip, or "
+                       "another --out")
 
 
 # ----------------------------------------------------------------------------- one tracker, one clip
