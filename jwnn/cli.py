@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -52,6 +53,8 @@ def dough_clip(args):
     """The built-in clip for ``--seed`` / ``--frames`` (a bad ``--frames`` is a user error)."""
     from jwnn.clips.synthetic import make_dough_clip
 
+    if args.seed < 0:
+        raise SettingsError(f"--seed must be >= 0; got {args.seed}")
     try:
         return make_dough_clip(seed=args.seed, n_frames=args.frames)
     except ClipError as e:
@@ -305,6 +308,8 @@ def run(parser: argparse.ArgumentParser, argv=None) -> int:
     """Parse ``argv`` and run the chosen sub-command under the one error handler (module doc)."""
     args = parser.parse_args(argv)
     prog = f"{parser.prog} {args.command}"
+    # ffmpeg's own console messages inside OpenCV ("moov atom not found", ...): our errors name the file
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     with warnings.catch_warnings():
         warnings.showwarning = _one_line_warnings(prog)
         try:

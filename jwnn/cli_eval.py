@@ -60,6 +60,8 @@ def _grid(text: str):
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise ValueError(f"--grid is exact, median or HxW (e.g. 40x40); got {text!r}") from None
+    if min(h, w) < 1:
+        raise ValueError(f"--grid HxW needs at least 1x1 cells; got {text!r}")
     return (h, w)
 
 
@@ -171,6 +173,8 @@ def run_eval(args) -> int:
         grid = _grid(args.grid)
         specs = [registry.get(n.strip()) for n in args.trackers.split(",") if n.strip()]
         grid_spec = sweep.parse_grid(args.sweep, config) if args.sweep else None
+        if grid_spec:
+            sweep.settings(config, grid_spec)  # every combination must be a valid TrackerConfig
     except JwnnError:
         raise
     except (ValueError, TypeError) as e:

@@ -175,6 +175,28 @@ def test_bad_settings_name_the_subcommand(otb, capfd, tmp_path):
     one_line(capfd.readouterr().err, "track", "argument --box", "4 numbers")
 
 
+@pytest.mark.parametrize("argv,words", [
+    (["demo", "--seed", "-5"], ["--seed must be >= 0"]),
+    (["follow", "default", "--seed", "-1"], ["--seed must be >= 0"]),
+    (["track", "{clip}", "--filter", "bogus"], ["unknown filter 'bogus'"]),
+    (["track", "{clip}", "--set", "n=99"], ["tuple size n"]),
+    (["track", "{clip}", "--box", "500,500,5,5"], ["outside the 96x64 frame"]),
+    (["track", "{video}", "--box", "1,1,5,5"], ["cannot open video"]),
+    (["follow", "{clip}", "--eps", "-1"], ["eps must be a finite number >= 0"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--grid", "0x0"], ["--grid HxW needs at least 1x1"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--sweep", "n=4,99"], ["tuple size n"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--config", "{{bad json"], ["Expecting property name"]),
+    (["eval", "--clips", "{clip}"], ["--clips and --out are required"]),
+])
+def test_bad_arguments_are_one_line(otb, tmp_path, capfd, argv, words):
+    video = tmp_path / "not_a_video.mp4"
+    video.write_text("hello")
+    argv = [a.format(clip=otb, video=video, tmp=tmp_path) for a in argv]
+    rc, stdout, err = run_cli(capfd, *argv, *(["--no-video"] if argv[0] == "track" else []))
+    assert rc == 2 and "tracked" not in stdout
+    one_line(err, argv[0], *words)
+
+
 def test_paths_that_cannot_be_used(tmp_path, capfd):
     (tmp_path / "file").write_text("")
     rc, stdout, err = run_cli(capfd, "demo", "--frames", "30", "--out", tmp_path / "file" / "out", *SET)
