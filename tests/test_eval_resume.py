@@ -16,8 +16,11 @@ from test_cli_errors import CONFIG, T, write_otb
 
 REPO = Path(__file__).resolve().parents[1]
 N_CLIPS = 3
-SEEDS = (0, 1, 2)
-KILLS = 1  # per seed, then one run to the end
+# Four runs into one folder, each killed a random delay (seeded) after it has written NEW_RESULTS more
+# results: during start-up or compilation, after the first clip, after the second, while writing the
+# report; then one run to the end.
+SEEDS = (0, 1, 2, 3)
+NEW_RESULTS = (0, 1, 1, 1)
 
 
 def _env(cache: Path) -> dict:
@@ -55,26 +58,36 @@ def _check_whole(out: Path) -> None:
             assert data.endswith(b"IEND\xaeB`\x82"), p
 
 
-def _results(out: Path) -> dict:
-    """What must be identical: the report without timings, every boxes file, every record's metrics."""
-    def drop_fps(x):
-        if isinstance(x, dict):
-            return {k: drop_fps(v) for k, v in x.items() if k != "fps"}
-        return x
+def _drop_fps(x):
+    if isinstance(x, dict):
+        return {k: _drop_fps(v) for k, v in x.items() if k != "fps"}
+    return x
 
-    md = []  # report.md without its timings: no fps section, no fps column in the overall table
-    for section in (out / "report.md").read_text().split("\n## "):
-        if not section.startswith("fps"):
-            md += ["|".join(c for i, c in enumerate(l.split("|")) if i != 6) if section.startswith("Overall") else l
-                   for l in section.splitlines()]
-    res = {"report": drop_fps(json.loads((out / "report.json").read_text())), "md": md}
-    for p in sorted((out / "results" / "drasiw").iterdir()):
+
+def _records(out: Path) -> dict:
+    """Every complete result: the boxes file and the record's status, metrics (no timings), per-frame
+    errors and settings hash, by file name."""
+    res = {}
+    d = out / "results" / "drasiw"
+    for p in sorted(d.iterdir()) if d.is_dir() else []:
+        if atomic.is_temporary(p):
+            continue
         if p.suffix == ".txt":
             res[p.name] = p.read_text()
         elif p.suffix == ".json":
             rec = json.loads(p.read_text())
-            res[p.name] = (rec["status"], drop_fps(rec["metrics"]), rec["per_frame"], rec["settings_hash"])
+            res[p.name] = (rec["status"], _drop_fps(rec["metrics"]), rec["per_frame"], rec["settings_hash"])
     return res
+
+
+def _report(out: Path) -> dict:
+    """report.json without timings, and report.md without its fps section and fps column."""
+    md = []
+    for section in (out / "report.md").read_text().split("\n## "):
+        if not section.startswith("fps"):
+            md += ["|".join(c for i, c in enumerate(l.split("|")) if i != 6) if section.startswith("Overall") else l
+                   for l in section.splitlines()]
+    return {"report": _drop_fps(json.loads((out / "report.json").read_text())), "md": md}
 
 
 def test_eval_killed_at_random_points_resumes_to_the_same_results(tmp_path):
@@ -85,28 +98,28 @@ def test_eval_killed_at_random_points_resumes_to_the_same_results(tmp_path):
     ref = tmp_path / "ref"
     p = subprocess.run(_argv(clips, ref), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
-    expected = _results(ref)
+    expected = _records(ref)
     assert len([k for k in expected if k.endswith(".txt")]) == N_CLIPS
-    for seed in SEEDS:
-        rng = random.Random(seed)
-        out = tmp_path / f"killed{seed}"
-        for _ in range(KILLS):
-            wait_for, delay = rng.randint(0, N_CLIPS), rng.uniform(0.0, 0.4)
-            proc = subprocess.Popen(_argv(clips, out), env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
-            t0 = time.monotonic()
-            while proc.poll() is None and _done(out) < wait_for and time.monotonic() - t0 < 300:
-                time.sleep(0.01)
-            time.sleep(delay)
-            proc.kill()  # SIGKILL: no cleanup of any kind
-            proc.wait()
-            if out.exists():
-                _check_whole(out)
-        p = subprocess.run(_argv(clips, out), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert p.returncode == 0, p.stderr
-        _check_whole(out)
-        assert not [q for q in out.rglob(".*") if q.is_file()], "temporary files left after the resumed run"
-        assert _results(out) == expected, f"seed {seed}"
+    out = tmp_path / "killed"
+    for seed, new in zip(SEEDS, NEW_RESULTS):  # each run resumes the last one's state
+        wait_for, delay = min(_done(out) + new, N_CLIPS), random.Random(seed).uniform(0.0, 0.1)
+        proc = subprocess.Popen(_argv(clips, out), env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        t0 = time.monotonic()
+        while proc.poll() is None and _done(out) < wait_for and time.monotonic() - t0 < 300:
+            time.sleep(0.01)
+        time.sleep(delay)
+        proc.kill()  # SIGKILL: no cleanup of any kind
+        proc.wait()
+        if out.exists():
+            _check_whole(out)
+            got = _records(out)
+            assert got == {k: expected[k] for k in got}, f"seed {seed}: a result differs from the uninterrupted run"
+    p = subprocess.run(_argv(clips, out), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    _check_whole(out)
+    assert not [q for q in out.rglob(".*") if q.is_file()], "temporary files left after the resumed run"
+    assert _records(out) == expected and _report(out) == _report(ref)
 
 
 @pytest.mark.parametrize("fail_at", ["write", "replace"])
