@@ -18,10 +18,12 @@ Beyond the papers (each a :class:`TrackerConfig` setting, off in the ``paper`` p
   only when it beats the fine probes by ``coarse_margin``;
 - ``learn_threshold``: the memory learns only while the best score is at least this share of its
   running reference (a lost or occluded target is not learned);
-- ``recover``: below ``lost_threshold`` the target is lost; the following frames scan the whole
-  frame, ``scan_tiles`` search regions a frame at window stride ``scan_stride`` (the last position,
-  then a lattice of tiles in turn), with the same memory and no learning, until a window scores
-  ``reacquire`` times the reference again. One ``lax.cond``: a frame pays for the branch it takes.
+- ``recover``: below ``lost_threshold`` the target is lost (nothing is learned below
+  ``learn_threshold``, and the box keeps its size); the following frames search as usual and also
+  scan the frame, ``scan_tiles`` search regions a frame at window stride ``scan_stride`` over a
+  lattice of tiles in turn, with the same memory; a tile window that scores ``reacquire`` times the
+  reference and beats the usual search re-acquires the target there. One ``lax.cond``: a frame
+  pays for the branch it takes.
 
 Geometry: the retina is the initial box cut into ``h x w`` cells (``TrackerConfig.retina_for``);
 cell size (pixels per cell, per axis), box position and frame size are traced values in the state,
@@ -56,7 +58,8 @@ class TrackerState(NamedTuple):
     fstate: Any  # the binarisation filter's state
     t: jax.Array  # () int32 frame index
     velocity: jax.Array  # [2] float32 (dy, dx) smoothed motion per frame in pixels (0 without the prior)
-    reference: jax.Array  # () float32 running mean of the best score on learned frames
+    reference: jax.Array  # () float32 running mean of the best score on learned frames (two-class:
+    #                         0 until the first step, whose best score starts it)
     lost: jax.Array  # () bool: the last frame's confidence fell below lost_threshold (recover scans)
     lost_frames: jax.Array  # () int32 frames spent scanning since the target was lost
 
@@ -311,7 +314,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
             addr = ram.address_map(bits, windows[s], weights)  # [N, side, side]
             rings = [addr[:, ys, xs].T for ys, xs in (_ring(R, R, d, side) for d in sorted({max(1, ring_d // 2), ring_d}))]
             counters = memory.init(obj[None], jnp.concatenate(rings, 0), locs)
-            reference = ram.table_values(score_table(counters), obj).sum()
+            reference = jnp.zeros((), jnp.float32)  # set by the first step (a self-match would be too high)
         else:
             counters = imprint(jnp.zeros((num, locs), dtype), obj, strength)
             reference = jnp.asarray(num, jnp.float32)
@@ -364,8 +367,11 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         limit = jnp.maximum(state.frame_hw - size, 0.0)
         pos = jnp.clip(new_pos, 0.0, limit)
         best = score.reshape(-1)[by * side + bx].astype(jnp.float32)
-        confidence = best / jnp.maximum(state.reference, 1e-6)
+        ref = jnp.where(state.reference > 0, state.reference, jnp.maximum(best, 1e-6)) if two_class else state.reference
+        confidence = best / jnp.maximum(ref, 1e-6)
         learned = confidence >= config.learn_threshold
+        if config.recover:  # a lost target is not learned
+            learned = learned & (confidence >= config.lost_threshold)
         if two_class:
             addr = looks[0][6] if len(probes) == 1 else jnp.stack([lk[6] for lk in looks])[k]  # [N, side, side]
             obj = addr[:, by, bx]  # [N] the chosen window's addresses
@@ -385,11 +391,13 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         velocity = state.velocity
         if config.velocity > 0:
             velocity = config.velocity * (pos - state.pos) + (1.0 - config.velocity) * state.velocity
-        reference = jnp.where(learned, 0.9 * state.reference + 0.1 * best, state.reference) if two_class else state.reference
+        reference = jnp.where(learned, 0.9 * ref + 0.1 * best, ref) if two_class else state.reference
         lost = state.lost
-        if config.recover:  # a frame below lost_threshold keeps the last box: the scan starts from there
+        if config.recover:  # below lost_threshold: the box keeps its size, the next frames also scan
             lost = confidence < config.lost_threshold
-            pos, size = jnp.where(lost, state.pos, pos), jnp.where(lost, state.size, size)
+            size = jnp.where(lost, state.size, size)
+            pos = jnp.clip(jnp.where(lost, pos_k + move + (size_k - size) / 2, pos), 0.0,
+                           jnp.maximum(state.frame_hw - size, 0.0)) if len(probes) > 1 else pos
         new = TrackerState(counters, pos, size, state.frame_hw, fstate, state.t + 1, velocity, reference,
                            lost, jnp.zeros((), jnp.int32))
         conf_out = confidence if two_class else _confidence(score)
@@ -397,7 +405,9 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
 
     def scan(state, frame):
-        """A lost target: look at ``scan_tiles`` regions of the frame, re-acquire on a strong window."""
+        """A lost target: the usual search, and ``scan_tiles`` more regions of the frame in turn; a tile
+        window that scores ``reacquire`` times the reference and beats the usual search re-acquires."""
+        tracked, out = follow(state, frame)
         table = score_table(state.counters)
         c = config.scan_stride
         cell = state.size / grid
@@ -406,13 +416,10 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         total = tiles_yx[0] * tiles_yx[1]
         looks = []
         for k in range(config.scan_tiles):
-            if k == 0:
-                pos_k = state.pos  # where the target was lost
-            else:
-                i = (state.lost_frames * (config.scan_tiles - 1) + (k - 1)) % total
-                centre = (jnp.stack([i // tiles_yx[1], i % tiles_yx[1]]).astype(jnp.float32) + 0.5) \
-                    * state.frame_hw / tiles_yx.astype(jnp.float32)
-                pos_k = centre - state.size / 2
+            i = (state.lost_frames * config.scan_tiles + k) % total
+            centre = (jnp.stack([i // tiles_yx[1], i % tiles_yx[1]]).astype(jnp.float32) + 0.5) \
+                * state.frame_hw / tiles_yx.astype(jnp.float32)
+            pos_k = centre - state.size / 2
             bits, _, _ = binarise(state.fstate, frame, pos_k, state.size, state.frame_hw, c)
             score, _ = look(state.counters, table, bits, c)
             looks.append((pos_k, bits, score.astype(jnp.float32)))
@@ -422,18 +429,19 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         by, bx = rest // side, rest % side
         dy, dx = by - R, bx - R
         best = maps.reshape(-1)[flat]
+        found = (best >= config.reacquire * state.reference) & (best > out.response * num)
         pos_k = jnp.stack([lk[0] for lk in looks])[k]
-        found = best >= config.reacquire * state.reference
         limit = jnp.maximum(state.frame_hw - state.size, 0.0)
-        cand = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)
-        pos = jnp.where(found, cand, state.pos)
+        jump = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)
         win = jnp.stack([centre_window(lk[1], dy, dx, c) for lk in looks])[k]
-        new = state._replace(pos=pos, t=state.t + 1, velocity=jnp.zeros(2, jnp.float32), lost=~found,
-                             lost_frames=state.lost_frames + 1)
-        out = describe(new, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
-                       jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6),
-                       window_votes(state.counters, table, win))
-        return new, out
+        jumped = state._replace(pos=jump, t=state.t + 1, velocity=jnp.zeros(2, jnp.float32), lost=jnp.zeros((), bool),
+                                lost_frames=jnp.zeros((), jnp.int32), fstate=tracked.fstate)
+        jumped_out = describe(jumped, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
+                              jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6),
+                              window_votes(state.counters, table, win))
+        tracked = tracked._replace(lost_frames=jnp.where(tracked.lost, state.lost_frames + 1, 0))
+        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(found, x, y), a, b)
+        return pick(jumped, tracked), pick(jumped_out, out)
 
     def step(state, frame):
         if not config.recover:
