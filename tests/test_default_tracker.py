@@ -113,9 +113,10 @@ def test_default_compiles_once_and_vmaps_over_clips():
     clip = grow_clip(T=8)
     cfg = TrackerConfig()
     trk, state = start(cfg, clip.frame(0), clip.first_box)
+    before = trk.step._cache_size()  # the built tracker is shared with other tests' clips (other frame sizes)
     for i in range(1, len(clip)):
         state, out = trk.step(state, clip.frame(i))
-    assert trk.step._cache_size() == 1
+    assert trk.step._cache_size() <= before + 1
     two = jax.tree.map(lambda a: np.stack([a, a]), trk.init(clip.frame(0), clip.first_box))
     frames = np.stack([clip.frame(1), clip.frame(1)])
     s2, o2 = jax.vmap(trk.step)(two, frames)

@@ -82,7 +82,7 @@ class TrackerConfig:
     init_repeats: int = 8
     threshold: int = 0
     filter: str = "multi"
-    filter_params: tuple = (("codes", "colour+census+likelihood"), ("levels", 4))
+    filter_params: tuple = (("codes", "colour+census+likelihood"), ("levels", 4), ("likelihood_rate", 0.1))
     policy: str = "forget"
     centre: str = "plain"
     ties: str = "first"
@@ -98,10 +98,10 @@ class TrackerConfig:
     vote: str = "ratio"
     eps: float = 0.01
     score_clip: float = 4.0
-    scales: tuple = (0.96, 1.0, 1.04)
+    scales: tuple = (0.95, 1.0, 1.05)
     aspect: float = 0.0
     scale_penalty: float = 0.97
-    scale_rate: float = 0.6
+    scale_rate: float = 1.0
     velocity: float = 0.0
     coarse: int = 0
     coarse_margin: float = 1.1
@@ -109,7 +109,7 @@ class TrackerConfig:
     subcell: bool = True
     mask_threshold: float = 0.0
     box_refit: float = 0.0
-    recover: bool = False
+    recover: bool = True
     lost_threshold: float = 0.3
     reacquire: float = 0.6
     scan_tiles: int = 4
