@@ -37,7 +37,7 @@ def levers(default: TrackerConfig) -> dict[str, tuple[str, TrackerConfig]]:
         "- sub-cell peak": ("subcell=False", d.replace(subcell=False)),
         "- recovery": ("recover=False", d.replace(recover=False)),
     }
-    if dict(d.filter_params).get("likelihood_rate", 1.0) != 1.0:
+    if d.filter == "multi" and "likelihood" in str(dict(d.filter_params).get("codes", "likelihood")):
         fp = dict(d.filter_params) | {"likelihood_rate": 1.0}
         rows["- colour model memory"] = ("likelihood_rate=1 (colours of this frame's focus area only)",
                                          d.replace(filter_params=tuple(sorted(fp.items()))))

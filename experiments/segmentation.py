@@ -9,8 +9,8 @@ clips of the per-clip mean (DAVIS's way), ``j_frames`` the mean over all scored 
 ``j_on_target`` the mean over the frames where the tracker's box overlaps the truth box (IoU > 0.5),
 which tells the mask's quality apart from the tracking's. The generated dough clip (where the tracker
 stays on target) is scored apart.
-Also times the mask against the step: the compiled step with and without the cell mask fused in,
-and the host upsampling to pixels.
+Also times the mask against the step: the compiled step, the mask's own part alone on the same
+shapes, and the host upsampling to pixels.
 
     python experiments/segmentation.py [--clips DIR] [--thresholds 0,0.1,0.25,0.5,0.75] [--json out.json]
 
@@ -35,50 +35,54 @@ DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
 
 
 def variants(thresholds):
-    """``(name, threshold, clean, mode)`` of the DRASiW mask variants scored."""
-    out = [(f"drasiw mask t={t:g}", t, "majority", "nearest") for t in thresholds]
+    """``(name, threshold, clean, mode)`` of the DRASiW mask variants scored: the step's own mask
+    (threshold None: ``StepOutput.mask``; the default two-class tracker's cells whose RAMs vote for the
+    object), the support above other thresholds, and the retina-and-mental-image rule."""
+    out = [("drasiw step mask (support > 0)", None, "majority", "nearest")]
+    out += [(f"drasiw support > {t:g}", ("support", t), "majority", "nearest") for t in (0.25, 0.5, 1.0)]
+    out += [(f"drasiw retina & MI > {t:g}", t, "majority", "nearest") for t in thresholds]
     out += [("drasiw mask t=-1 (retina only)", -1.0, "majority", "nearest")]
-    t = track_mask.DEFAULT_THRESHOLD
-    out += [(f"drasiw mask t={t:g} {c}", t, c, "nearest") for c in ("none", "open_close")]
-    out += [(f"drasiw mask t={t:g} bilinear", t, "majority", "bilinear")]
+    out += [(f"drasiw support > 0 {c}", ("support", 0.0), c, "nearest") for c in ("none", "open_close")]
+    out += [("drasiw support > 0 bilinear", ("support", 0.0), "majority", "bilinear")]
     return out
 
 
 def time_mask(res, clip, config: TrackerConfig, reps: int = 100, rounds: int = 5) -> dict:
-    """Seconds per frame of the compiled step alone and of the step with the cell mask fused in (the
-    way the mask rides in the batched step), median over interleaved rounds; plus the host upsampling
-    to frame pixels (needed only to write or score pixel masks)."""
+    """Seconds per frame of the compiled step (which computes the mask) and of the mask's own part
+    alone, compiled on the same shapes (the RAMs' votes projected back to cells, the threshold and
+    the 3x3 majority), median over interleaved rounds; plus the host upsampling to frame pixels
+    (needed only to write or score pixel masks)."""
+    from jwnn import mental
+    from jwnn.mapping import make_mapping
+
     trk, state = start(config, clip.frame(0), clip.first_box)
     frame = jax.device_put(clip.frame(1))
-    thr = track_mask.threshold_of(config)
-
-    def with_mask(s, f):
-        new, o = trk.step(s, f)
-        return new, o, track_mask.cell_mask(o.retina, o.mental, thr)
-
-    fused = jax.jit(with_mask)
+    bits = config.make_filter().bits_per_cell
+    shape = trk.retina if bits == 1 else (*trk.retina, bits)
+    mapping = make_mapping(shape, config.n, config.seed, config.completion)
+    votes = jax.device_put(np.random.default_rng(0).normal(size=mapping.num_rams).astype(np.float32))
+    mask_part = jax.jit(lambda v: track_mask.cell_mask_of(mental.support_image(v, mapping) > config.mask_threshold))
     jax.block_until_ready(trk.step(state, frame))
-    jax.block_until_ready(fused(state, frame))
+    jax.block_until_ready(mask_part(votes))
 
-    def per_call(fn):
+    def per_call(fn, *args):
         t0 = time.perf_counter()
         for _ in range(reps):
-            jax.block_until_ready(fn(state, frame))
+            jax.block_until_ready(fn(*args))
         return (time.perf_counter() - t0) / reps
 
-    plain, masked = [], []
+    steps, masks = [], []
     for _ in range(rounds):
-        plain.append(per_call(trk.step))
-        masked.append(per_call(fused))
-    step_s, fused_s = float(np.median(plain)), float(np.median(masked))
+        steps.append(per_call(trk.step, state, frame))
+        masks.append(per_call(mask_part, votes))
+    step_s, mask_s = float(np.median(steps)), float(np.median(masks))
     o = res.outputs
-    c = track_mask.cell_mask_np(o.retina[1], o.mental[1], thr)
     t0 = time.perf_counter()
     for _ in range(reps):
-        track_mask.upsample(c, o.box[1], clip.frame_shape)
+        track_mask.upsample(o.mask[1], o.box[1], clip.frame_shape)
     up_s = (time.perf_counter() - t0) / reps
-    return {"clip": clip.name, "step_s": step_s, "step_with_mask_s": fused_s,
-            "mask_share": (fused_s - step_s) / step_s, "upsample_s": up_s}
+    return {"clip": clip.name, "step_s": step_s, "mask_part_s": mask_s, "mask_share": mask_s / step_s,
+            "upsample_s": up_s}
 
 
 def run(clips, thresholds, config: TrackerConfig, timed: bool = True) -> dict:
@@ -98,7 +102,11 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True) -> dict:
         sources = {"gt box filled": metrics.BoxMasks(clip.boxes, clip.frame_shape),
                    "drasiw boxes filled": metrics.BoxMasks(res.boxes, clip.frame_shape)}
         for name, thr, clean, mode in variants(thresholds):
-            sources[name] = track_mask.result_masks(res, clip, thr, clean, mode)
+            if isinstance(thr, tuple):  # the support map above another threshold
+                cells = np.asarray(jax.vmap(lambda s: track_mask.cell_mask_of(s > thr[1], clean))(res.outputs.support))
+                sources[name] = track_mask.for_clip(cells, res.outputs.box, clip, mode)
+            else:
+                sources[name] = track_mask.result_masks(res, clip, thr, clean, mode)
         for name, src in sources.items():
             s = metrics.summarize_masks(src, clip.masks, per_frame=True)
             per_clip[name][clip.name] = {k: s[k] for k in metrics.SEG_KEYS}
@@ -127,9 +135,10 @@ def markdown(out: dict, title: str) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |")
     t = out["timing"]
     if t:
-        lines += ["", f"mask cost ({t['clip']}): step {t['step_s'] * 1e3:.3f} ms, step with the cell mask "
-                  f"fused {t['step_with_mask_s'] * 1e3:.3f} ms ({100 * t['mask_share']:+.1f} %); host "
-                  f"upsampling to frame pixels {t['upsample_s'] * 1e6:.0f} us per frame"]
+        lines += ["", f"mask cost ({t['clip']}): step {t['step_s'] * 1e3:.3f} ms, of which the mask part "
+                  f"(votes to cells, threshold, 3x3 majority) alone {t['mask_part_s'] * 1e3:.3f} ms "
+                  f"({100 * t['mask_share']:.1f} % of the step); host upsampling to frame pixels "
+                  f"{t['upsample_s'] * 1e6:.0f} us per frame"]
     return "\n".join(lines) + "\n"
 
 

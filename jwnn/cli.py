@@ -303,7 +303,7 @@ def _common(p, preset: str = "default"):
     p.add_argument("--preset", choices=("default", "paper"), default=preset,
                    help=f"tracker preset: default (two-class memory, several codes, scales) or paper "
                         f"(the pizza-making papers' tracker exactly); default {preset}")
-    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
+    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut, multi)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. n=8 radius=10 cap=8")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video (removes an old one)")
     p.add_argument("--no-masks", action="store_true", help="skip writing masks/<frame>.png")

@@ -126,7 +126,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--frames", type=int, default=300, help="frames of the built-in clip (CLIP = default)")
     p.add_argument("--preset", choices=("paper", "default"), default="paper",
                    help="tracker preset (default paper: the follower paper's tracker; or the default tracker)")
-    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut)")
+    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut, multi)")
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
     add_skip_bad_frames(p)
     add_progress(p)

@@ -13,8 +13,9 @@ Filters (name: settings with defaults -> bits per cell B, fstate):
 - ``kirsch``: threshold=24 (grey levels of step contrast) -> B = 1, ``()``
 - ``graycolour`` (alias ``graycode``): levels=8 -> B = 3 * ceil(log2 levels), ``()``
 - ``grabcut``: iterations=3, seed=0 -> B = 1, ``()``; runs on the host (``jittable=False``)
-- ``multi``: codes=("opponent", "census"), levels=4, census=4, census_threshold=4, orientations=4,
-  gradient_threshold=8, likelihood_levels=3, alpha=0.5, bins=(16, 4, 4) -> B = the codes' planes, ``()``
+- ``multi``: codes=("colour", "census", "likelihood"), levels=4, census=4, census_threshold=4,
+  orientations=4, gradient_threshold=8, likelihood_levels=3, likelihood_rate=0.1, alpha=0.5,
+  bins=(16, 4, 4) -> B = the codes' planes, ``ColourModel`` with the likelihood code else ``()``
   (several codes per cell: colour, opponent, census, gradient, likelihood; see :mod:`jwnn.encode.multi`)
 """
 from __future__ import annotations

@@ -125,14 +125,14 @@ def _check_int(name: str, value, lo: int, hi: int) -> int:
 
 
 def multi(
-    codes=("opponent", "census"),
+    codes=("colour", "census", "likelihood"),
     levels: int = 4,
     census: int = 4,
     census_threshold: float = 4.0,
     orientations: int = 4,
     gradient_threshold: float = 8.0,
     likelihood_levels: int = 3,
-    likelihood_rate: float = 1.0,
+    likelihood_rate: float = 0.1,
     alpha: float = 0.5,
     bins=(16, 4, 4),
 ) -> Filter:

@@ -82,7 +82,7 @@ class TrackerConfig:
     init_repeats: int = 8
     threshold: int = 0
     filter: str = "multi"
-    filter_params: tuple = (("codes", "colour+census+likelihood"), ("levels", 4), ("likelihood_rate", 0.1))
+    filter_params: tuple = ()
     policy: str = "forget"
     centre: str = "plain"
     ties: str = "first"
