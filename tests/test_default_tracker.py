@@ -129,3 +129,17 @@ def test_default_mask_is_the_target_support():
     res = track(clip, TrackerConfig(), progress=False, keep_images=False)
     assert res.outputs.mask.dtype == bool and res.outputs.mask.shape[0] == len(clip)
     assert res.outputs.mask[1:].mean() > 0.3  # the target fills most of its box
+
+
+@pytest.mark.slow
+def test_default_batched_over_clips_equals_one_clip_at_a_time():
+    """The harness's batched path (vmapped step, the scan's lax.cond turned into a select, frames
+    edge-padded to a common size) gives the boxes of track() clip by clip."""
+    from jwnn.evaluate import batch
+
+    clips = [grow_clip(T=12), occlusion_clip(T=30)]  # one retina grid, two frame sizes
+    cfg = TrackerConfig()
+    out = batch.run_batch(clips, cfg, progress=False)
+    for clip in clips:
+        single = track(clip, cfg, progress=False, keep_images=False)
+        np.testing.assert_allclose(out[("drasiw", clip.name)].boxes, single.boxes, atol=1e-3)

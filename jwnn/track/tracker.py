@@ -404,10 +404,10 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         votes = window_votes(state.counters, table, win)
         return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
 
-    def scan(state, frame):
-        """A lost target: the usual search, and ``scan_tiles`` more regions of the frame in turn; a tile
-        window that scores ``reacquire`` times the reference and beats the usual search re-acquires."""
-        tracked, out = follow(state, frame)
+    def scan(state, frame, tracked, out):
+        """A lost target: besides the usual search (``tracked, out``), ``scan_tiles`` more regions of the
+        frame in turn; a tile window that scores ``reacquire`` times the reference and beats the usual
+        search re-acquires the target there."""
         table = score_table(state.counters)
         c = config.scan_stride
         cell = state.size / grid
@@ -439,14 +439,16 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         jumped_out = describe(jumped, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
                               jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6),
                               window_votes(state.counters, table, win))
-        tracked = tracked._replace(lost_frames=jnp.where(tracked.lost, state.lost_frames + 1, 0))
         pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(found, x, y), a, b)
         return pick(jumped, tracked), pick(jumped_out, out)
 
     def step(state, frame):
+        tracked, out = follow(state, frame)
         if not config.recover:
-            return follow(state, frame)
-        return jax.lax.cond(state.lost, scan, follow, state, frame)
+            return tracked, out
+        tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
+        # the tiles only while lost (under vmap both branches run and the result is selected)
+        return jax.lax.cond(state.lost, scan, lambda s, f, t, o: (t, o), state, frame, tracked, out)
 
     return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable)
 
