@@ -35,9 +35,8 @@ class TwoClass(NamedTuple):
 
 def frequencies(addr, locations: int) -> jax.Array:
     """``[N, locations]`` mean one-hot of the addresses ``addr [K, N]`` of ``K`` windows."""
-    k, num = addr.shape
-    j = jnp.broadcast_to(jnp.arange(num), addr.shape)  # [K, N]
-    return jnp.zeros((num, locations), jnp.float32).at[j, addr].add(1.0 / k)
+    hot = addr[..., None] == jnp.arange(locations, dtype=addr.dtype)  # [K, N, L]: a compare, no scatter
+    return hot.sum(0, dtype=jnp.int32).astype(jnp.float32) / addr.shape[0]  # (a float mean of it is 100x slower on XLA:CPU)
 
 
 def init(obj_addr, sur_addr, locations: int) -> TwoClass:

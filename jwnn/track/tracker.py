@@ -404,10 +404,10 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         votes = window_votes(state.counters, table, win)
         return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
 
-    def scan(state, frame, tracked, out):
-        """A lost target: besides the usual search (``tracked, out``), ``scan_tiles`` more regions of the
-        frame in turn; a tile window that scores ``reacquire`` times the reference and beats the usual
-        search re-acquires the target there."""
+    def scan(state, frame, usual_best):
+        """A lost target: ``scan_tiles`` more regions of the frame in turn, besides the usual search
+        (whose best score is ``usual_best``). Returns ``found`` (a tile window scores ``reacquire``
+        times the reference and beats the usual search) and what re-acquiring there needs."""
         table = score_table(state.counters)
         c = config.scan_stride
         cell = state.size / grid
@@ -429,26 +429,36 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         by, bx = rest // side, rest % side
         dy, dx = by - R, bx - R
         best = maps.reshape(-1)[flat]
-        found = (best >= config.reacquire * state.reference) & (best > out.response * num)
+        found = (best >= config.reacquire * state.reference) & (best > usual_best)
         pos_k = jnp.stack([lk[0] for lk in looks])[k]
         limit = jnp.maximum(state.frame_hw - state.size, 0.0)
         jump = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)
         win = jnp.stack([centre_window(lk[1], dy, dx, c) for lk in looks])[k]
-        jumped = state._replace(pos=jump, t=state.t + 1, velocity=jnp.zeros(2, jnp.float32), lost=jnp.zeros((), bool),
-                                lost_frames=jnp.zeros((), jnp.int32), fstate=tracked.fstate)
-        jumped_out = describe(jumped, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, jnp.ones(2, jnp.float32),
-                              jnp.zeros((), bool), best / jnp.maximum(state.reference, 1e-6),
-                              window_votes(state.counters, table, win))
-        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(found, x, y), a, b)
-        return pick(jumped, tracked), pick(jumped_out, out)
+        return found, jump, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, best
+
+    def not_lost(state, frame, usual_best):
+        """What :func:`scan` returns, for a frame that does not scan (nothing found)."""
+        score = jnp.zeros((side, side), jnp.float32)
+        return (jnp.zeros((), bool), state.pos, score, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
+                jnp.zeros((), jnp.float32))
 
     def step(state, frame):
         tracked, out = follow(state, frame)
         if not config.recover:
             return tracked, out
         tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
-        # the tiles only while lost (under vmap both branches run and the result is selected)
-        return jax.lax.cond(state.lost, scan, lambda s, f, t, o: (t, o), state, frame, tracked, out)
+        # the tiles only while lost; the branches exchange small arrays only (a cond over the whole
+        # state and output cost a millisecond a frame); under vmap both run and one is selected
+        found, jump, score, shift, win, best = jax.lax.cond(state.lost, scan, not_lost, state, frame,
+                                                            out.response * num)
+        jumped = tracked._replace(pos=jump, velocity=jnp.zeros(2, jnp.float32), lost=jnp.zeros((), bool),
+                                  lost_frames=jnp.zeros((), jnp.int32), size=state.size)
+        new = jax.tree.map(lambda x, y: jnp.where(found, x, y), jumped, tracked)
+        at_jump = lambda: describe(jumped, score, shift, win, jnp.ones(2, jnp.float32), jnp.zeros((), bool),
+                                   best / jnp.maximum(state.reference, 1e-6),
+                                   window_votes(state.counters, score_table(state.counters), win))
+        out = jax.lax.cond(found, at_jump, lambda: out)
+        return new, out
 
     return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable)
 
