@@ -10,9 +10,12 @@ clips of the per-clip mean (DAVIS's way), ``j_frames`` the mean over all scored 
 which tells the mask's quality apart from the tracking's. The generated dough clip (where the tracker
 stays on target) is scored apart.
 Also times the mask against the step: the compiled step, the mask's own part alone on the same
-shapes, and the host upsampling to pixels.
+shapes, and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
+the step's mask refined on the host by GrabCut seeded with it (:func:`jwnn.track.mask.grabcut_refine`),
+beside the step mask without it, and the host seconds per frame of the refinement.
 
-    python experiments/segmentation.py [--clips DIR] [--thresholds 0,0.1,0.25,0.5,0.75] [--json out.json]
+    python experiments/segmentation.py [--clips DIR] [--only a,b] [--thresholds 0,0.1,0.25,0.5,0.75]
+                                       [--refine grabcut] [--json out.json]
 
 Prints a markdown table and one JSON line.
 """
@@ -85,9 +88,16 @@ def time_mask(res, clip, config: TrackerConfig, reps: int = 100, rounds: int = 5
             "upsample_s": up_s}
 
 
-def run(clips, thresholds, config: TrackerConfig, timed: bool = True) -> dict:
-    """Track every clip once and score the mask variants; ``clips``: Clip objects or paths."""
+STEP_MASK = "drasiw step mask (support > 0)"
+REFINED = "step mask + grabcut"
+
+
+def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: str = "none") -> dict:
+    """Track every clip once and score the mask variants; ``clips``: Clip objects or paths;
+    ``refine="grabcut"`` adds the step mask refined by GrabCut (row :data:`REFINED`)."""
     names = ["gt box filled", "drasiw boxes filled"] + [v[0] for v in variants(thresholds)]
+    names += [REFINED] if refine != "none" else []
+    refine_s: list[float] = []
     per_clip: dict[str, dict] = {n: {} for n in names}
     frames: dict[str, list] = {n: [] for n in names}
     tracked: dict[str, list] = {n: [] for n in names}
@@ -107,6 +117,11 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True) -> dict:
                 sources[name] = track_mask.for_clip(cells, res.outputs.box, clip, mode)
             else:
                 sources[name] = track_mask.result_masks(res, clip, thr, clean, mode)
+        if refine != "none":
+            t1 = time.perf_counter()
+            refined = track_mask.refine_masks(sources[STEP_MASK], clip, res.outputs.box, refine)
+            sources[REFINED] = [refined[i] for i in range(len(clip))]  # computed once, timed
+            refine_s.append((time.perf_counter() - t1) / max(len(clip) - 1, 1))
         for name, src in sources.items():
             s = metrics.summarize_masks(src, clip.masks, per_frame=True)
             per_clip[name][clip.name] = {k: s[k] for k in metrics.SEG_KEYS}
@@ -123,7 +138,8 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True) -> dict:
         table[name]["j_on_target"] = float(np.mean(on)) if on.size else float("nan")
     return {"clips": len(per_clip[names[0]]), "frames": int(sum(len(f) for f in frames[names[0]])),
             "on_target_frames": int(sum(len(f) for f in tracked[names[0]])), "summary": table,
-            "per_clip": per_clip, "timing": timing, "config": config.to_dict()}
+            "per_clip": per_clip, "timing": timing, "config": config.to_dict(), "refine": refine,
+            "refine_s_per_frame": float(np.mean(refine_s)) if refine_s else None}
 
 
 def markdown(out: dict, title: str) -> str:
@@ -139,6 +155,9 @@ def markdown(out: dict, title: str) -> str:
                   f"(votes to cells, threshold, 3x3 majority) alone {t['mask_part_s'] * 1e3:.3f} ms "
                   f"({100 * t['mask_share']:.1f} % of the step); host upsampling to frame pixels "
                   f"{t['upsample_s'] * 1e6:.0f} us per frame"]
+    if out.get("refine_s_per_frame"):
+        lines += ["", f"{out['refine']} refinement on the host: {out['refine_s_per_frame'] * 1e3:.1f} ms per frame "
+                  "(mean over clips)"]
     return "\n".join(lines) + "\n"
 
 
@@ -148,22 +167,28 @@ def main(argv=None):
     ap.add_argument("--thresholds", default="0,0.1,0.25,0.5,0.75")
     ap.add_argument("--dough", action=argparse.BooleanOptionalAction, default=True,
                     help="also the generated dough clip (300 frames, exact masks), scored apart")
+    ap.add_argument("--only", default="", help="comma-separated clip names (default: every clip with masks)")
+    ap.add_argument("--refine", choices=track_mask.REFINES, default="none",
+                    help="also score the step mask refined on the host (row 'step mask + grabcut')")
     ap.add_argument("--json", type=Path, help="also write the full result (per clip) here")
     args = ap.parse_args(argv)
     thresholds = [float(v) for v in args.thresholds.split(",") if v.strip()]
     paths = [p for p in list_clips(args.clips) if (p / "masks").is_dir()] if args.clips.is_dir() else []
+    only = [c for c in args.only.split(",") if c]
+    if only:
+        paths = [p for p in paths if p.name in only]
     if not paths:
         raise SystemExit(f"no clips with masks/ in {args.clips}")
     config = TrackerConfig()
-    out = {"davis": run(paths, thresholds, config)}
+    out = {"davis": run(paths, thresholds, config, refine=args.refine)}
     if args.dough:
-        out["dough"] = run([make_dough_clip(seed=0)], thresholds, config, timed=False)
+        out["dough"] = run([make_dough_clip(seed=0)], thresholds, config, timed=False, refine=args.refine)
     print(markdown(out["davis"], "DAVIS clips in " + str(args.clips)))
     if "dough" in out:
         print(markdown(out["dough"], "generated dough clip (seed 0)"))
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
-    print(json.dumps({k: {f: v[f] for f in ("clips", "frames", "on_target_frames", "timing", "summary")}
+    print(json.dumps({k: {f: v[f] for f in ("clips", "frames", "on_target_frames", "timing", "refine_s_per_frame", "summary")}
                       for k, v in out.items()}))
 
 

@@ -13,6 +13,9 @@ never object, so a full cell mask upsamples to :func:`jwnn.metrics.box_mask` of 
 
 :func:`result_masks` turns a whole :func:`jwnn.track.track` result (``outputs.retina``,
 ``outputs.mental``, ``outputs.box`` over frames) into a lazy per-frame mask source.
+
+:func:`grabcut_refine` (``mask_refine="grabcut"``, on the host) refines a frame mask with OpenCV's
+GrabCut seeded by it, on a crop around the box; :class:`RefinedMasks` does it lazily per frame.
 """
 from __future__ import annotations
 
@@ -25,7 +28,8 @@ import numpy as np
 from jwnn.metrics import box_pixel_range
 
 __all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
-           "cell_mask", "cell_mask_of", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks"]
+           "cell_mask", "cell_mask_of", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks",
+           "REFINES", "grabcut_refine", "RefinedMasks", "refine_masks"]
 
 DEFAULT_THRESHOLD = 0.0  # normalised MI above this (with the retina bit on) is object; the best of
 # 0 / 0.1 / 0.25 / 0.5 / 0.75 on the DAVIS clips and the dough clip (experiments/segmentation.py)
@@ -206,3 +210,133 @@ def result_masks(result, clip, threshold: float | None = None, clean: str = "maj
         raise ValueError("the result has no retina images (tracked with keep_images=False?)")
     thr = threshold_of(result.config) if threshold is None else threshold
     return for_clip(cell_masks(retina, mental, thr, clean), o.box, clip, mode)
+
+
+REFINES = ("none", "grabcut")  # mask_refine: host-side refinement of the frame masks
+
+
+def _refine_inputs(frame: Any, mask: Any, box: Any):
+    f = np.asarray(frame)
+    if f.ndim != 3 or f.shape[2] != 3 or f.size == 0:
+        raise ValueError(f"grabcut_refine: frame must be an RGB image [H, W, 3]; got shape {f.shape}")
+    if not (np.issubdtype(f.dtype, np.integer) or np.issubdtype(f.dtype, np.floating)):
+        raise TypeError(f"grabcut_refine: frame must be uint8 or float in [0, 255]; got dtype {f.dtype}")
+    m = np.asarray(mask)
+    if m.shape != f.shape[:2]:
+        raise ValueError(f"grabcut_refine: mask must be [H, W] = {f.shape[:2]} like the frame; got shape {m.shape}")
+    if m.dtype != bool:
+        if not (np.issubdtype(m.dtype, np.integer) or np.issubdtype(m.dtype, np.floating)):
+            raise TypeError(f"grabcut_refine: mask must be bool (or 0/1 numbers); got dtype {m.dtype}")
+        m = m > 0
+    b = np.asarray(box, np.float64).reshape(-1)
+    if b.shape != (4,):
+        raise ValueError(f"grabcut_refine: box is 4 numbers (x, y, w, h); got shape {np.shape(box)}")
+    return f, m, b
+
+
+def grabcut_refine(frame: Any, mask: Any, box: Any, iterations: int = 2, margin: float = 0.25,
+                   dilate: float = 0.05, core: float = 0.15, max_side: int = 240, seed: int = 0) -> np.ndarray:
+    """Refine a frame mask with ``cv2.grabCut`` seeded by it (host code); ``bool [H, W]``.
+
+    On a crop of the box grown by ``margin`` of its size on each side (cut to the frame), the GrabCut
+    labels start as: the mask's pixels probable foreground, its core (the mask eroded by ``core`` of
+    the box's smaller side) sure foreground, the rest of the box grown by ``dilate`` of its size
+    probable background, and everything outside that sure background. GrabCut then runs
+    ``iterations`` rounds (``GC_INIT_WITH_MASK``, OpenCV's RNG seeded with ``seed``) on the crop, shrunk
+    first so that its longer side is at most ``max_side`` pixels (the labels come back with nearest
+    upsampling; 0 keeps full resolution). The refined pixels are the foreground and probable foreground
+    inside the crop; pixels outside the crop keep the input mask.
+
+    Robust: an empty mask, a box without area in the frame, a crop without background, a GrabCut
+    error or an empty result all give the input mask back (as a bool copy).
+
+    Args:
+      frame: ``[H, W, 3]`` RGB, uint8 or float in [0, 255].
+      mask: ``[H, W]`` bool (or 0/1 numbers), the mask to refine (e.g. the tracker's upsampled mask).
+      box: ``(x, y, w, h)`` the tracker's box on this frame.
+    """
+    import cv2
+
+    f, m, b = _refine_inputs(frame, mask, box)
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+        raise ValueError(f"grabcut_refine: iterations must be an int >= 1; got {iterations!r}")
+    out = m.copy()
+    H, W = m.shape
+    if not m.any() or not (np.all(np.isfinite(b)) and b[2] > 0 and b[3] > 0):
+        return out
+    x, y, w, h = b
+    (i0, i1), (j0, j1) = box_pixel_range((x - margin * w, y - margin * h, w * (1 + 2 * margin), h * (1 + 2 * margin)),
+                                         (H, W))
+    if i1 - i0 < 2 or j1 - j0 < 2:
+        return out
+    crop_m = m[i0:i1, j0:j1]
+    if not crop_m.any():
+        return out
+    labels = np.full(crop_m.shape, cv2.GC_BGD, np.uint8)
+    (bi0, bi1), (bj0, bj1) = box_pixel_range((x - dilate * w - j0, y - dilate * h - i0, w * (1 + 2 * dilate),
+                                              h * (1 + 2 * dilate)), crop_m.shape)
+    labels[bi0:bi1, bj0:bj1] = cv2.GC_PR_BGD
+    labels[crop_m] = cv2.GC_PR_FGD
+    r = int(round(core * min(w, h)))
+    if r >= 1:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        inner = cv2.erode(crop_m.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        labels[inner] = cv2.GC_FGD
+    if not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
+        return out  # no background to learn from
+    img = np.ascontiguousarray(f[i0:i1, j0:j1, ::-1])  # RGB -> BGR
+    img = np.clip(np.rint(img), 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
+    ch, cw = labels.shape
+    scale = 1.0 if not max_side or max(ch, cw) <= max_side else max_side / max(ch, cw)
+    if scale < 1.0:
+        size = (max(2, int(round(cw * scale))), max(2, int(round(ch * scale))))
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        small = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
+    else:
+        small = labels.copy()
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.setRNGSeed(int(seed))
+    try:
+        cv2.grabCut(img, small, None, bgd, fgd, int(iterations), cv2.GC_INIT_WITH_MASK)
+    except cv2.error:
+        return out
+    fg = (small == cv2.GC_FGD) | (small == cv2.GC_PR_FGD)
+    if scale < 1.0:
+        fg = cv2.resize(fg.astype(np.uint8), (cw, ch), interpolation=cv2.INTER_NEAREST) > 0
+    if not fg.any():
+        return out
+    out[i0:i1, j0:j1] = fg
+    return out
+
+
+class RefinedMasks:
+    """Lazy GrabCut-refined masks: ``[i] -> grabcut_refine(frames(i), masks[i], boxes[i])``; frame 0
+    (the given mask) is kept as it is."""
+
+    def __init__(self, masks, frames, boxes: Any, refine_first: bool = False, **kwargs):
+        self.masks, self.frames = masks, frames
+        self.boxes = np.asarray(boxes, np.float64)
+        if self.boxes.shape != (len(masks), 4):
+            raise ValueError(f"boxes [T, 4] must match the {len(masks)} masks; got {self.boxes.shape}")
+        self.refine_first, self.kwargs = refine_first, kwargs
+        self.shape = getattr(masks, "shape", None)
+
+    def __len__(self) -> int:
+        return len(self.masks)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        i = range(len(self))[i]
+        m = np.asarray(self.masks[i], bool)
+        if i == 0 and not self.refine_first:
+            return m.copy()
+        return grabcut_refine(self.frames(i), m, self.boxes[i], **self.kwargs)
+
+
+def refine_masks(masks, clip, boxes: Any, refine: str = "grabcut", **kwargs):
+    """The masks of a track on ``clip`` refined by ``refine`` (:data:`REFINES`; ``"none"`` gives
+    ``masks`` back); lazy, one GrabCut per frame read (cache them if read twice)."""
+    if refine not in REFINES:
+        raise ValueError(f"mask_refine must be one of {REFINES}; got {refine!r}")
+    if refine == "none":
+        return masks
+    return RefinedMasks(masks, clip.frame, boxes, **kwargs)
