@@ -173,9 +173,11 @@ def frame_report(clip, frames: int | None = None) -> dict:
 
 
 def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int | None = None,
-                  masks: bool = True) -> dict:
+                  masks: bool = True, mask_refine: str = "none") -> dict:
     """Metrics, per-frame boxes, object masks, TE plot and (optionally) the side-by-side video of a
     tracked clip. On a clip with masks metrics.json holds the DAVIS J and F of the tracker's masks.
+    ``mask_refine="grabcut"`` refines every mask on the host (:func:`jwnn.track.mask.grabcut_refine`)
+    before it is scored, written and drawn; metrics.json then also holds the J and F without it.
 
     Every file is written atomically; outputs of an earlier run into ``out`` that this one does not
     write (``track.mp4`` with ``video=False``, ``te.png`` without truth) are removed. A track that
@@ -183,7 +185,7 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
     """
     from jwnn import metrics, viz
     from jwnn.track import summarize
-    from jwnn.track.mask import result_masks, threshold_of
+    from jwnn.track.mask import refine_masks, result_masks, threshold_of
 
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
@@ -211,9 +213,16 @@ def write_outputs(clip, result, out: Path, video: bool = True, video_frames: int
                                            clip.phases, title=f"DRASiW on {clip.name}", threshold=k)
     has_images = np.ndim(result.outputs.retina) == 3  # tracked with keep_images=True
     obj = result_masks(result, clip) if has_images else None
+    step_obj = obj
+    if obj is not None and mask_refine != "none":  # refined once, then scored, written and drawn
+        refined = refine_masks(obj, clip, result.outputs.box[: len(clip)], mask_refine)
+        obj = [refined[i] for i in range(len(clip))]
     if obj is not None and clip.masks is not None and len(clip) > 1:
         seg = metrics.summarize_masks(obj, clip.masks)
-        report["segmentation"] = {**seg, "mask_source": "tracker", "mask_threshold": threshold_of(result.config)}
+        report["segmentation"] = {**seg, "mask_source": "tracker", "mask_threshold": threshold_of(result.config),
+                                  "mask_refine": mask_refine}
+        if mask_refine != "none":
+            report["segmentation"]["unrefined"] = metrics.summarize_masks(step_obj, clip.masks)
     paths["metrics"] = atomic.write_text(out / "metrics.json", json.dumps(report, indent=2, default=float))
     if masks and obj is not None:
         paths["masks"] = write_masks(out / "masks", obj, frame_stems(clip))
@@ -246,7 +255,8 @@ def _print_summary(done: dict) -> None:
         print(format_table(rows))
     if "segmentation" in rep:
         s = rep["segmentation"]
-        print("mask (DAVIS, frames 1..T-1): " + "  ".join(
+        refined = f", refined by {s['mask_refine']}" if s.get("mask_refine", "none") != "none" else ""
+        print(f"mask (DAVIS, frames 1..T-1{refined}): " + "  ".join(
             f"{k.replace('_', ' ')} {s[k]:.3f}" for k in ("j_mean", "j_recall", "j_decay", "f_mean", "f_recall", "f_decay")))
     for name, path in done["paths"].items():
         print(f"  {name:8s} {path}")
@@ -261,7 +271,8 @@ def _track_and_write(clip, config, args, out: Path) -> int:
 
     out.mkdir(parents=True, exist_ok=True)  # a folder that cannot be made fails before the tracking
     result = track(clip, config, progress=progress_wanted(args))
-    _print_summary(write_outputs(clip, result, out, video=not args.no_video, masks=not args.no_masks))
+    _print_summary(write_outputs(clip, result, out, video=not args.no_video, masks=not args.no_masks,
+                                 mask_refine=args.mask_refine))
     if result.failure is not None:
         raise stopped_at(result.failure, result.frames, out)
     return 0
@@ -307,6 +318,9 @@ def _common(p, preset: str = "default"):
     p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. n=8 radius=10 cap=8")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video (removes an old one)")
     p.add_argument("--no-masks", action="store_true", help="skip writing masks/<frame>.png")
+    p.add_argument("--mask-refine", choices=("none", "grabcut"), default="none",
+                   help="refine each mask on the host with GrabCut seeded by it (~30-120 ms per frame) "
+                        "before it is written and scored; default none")
     add_progress(p)
 
 

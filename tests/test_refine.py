@@ -85,3 +85,33 @@ def test_refine_masks_lazy_source(scene):
         refine_masks(masks, clip, [box, box], "snake")
     with pytest.raises(ValueError, match="boxes"):
         RefinedMasks(masks, clip.frame, [box])
+
+
+def test_cli_track_mask_refine_grabcut_writes_refined_masks_and_their_j_f(tmp_path, capsys):
+    import json
+
+    from jwnn import cli, metrics
+    from jwnn.clips import load_clip, make_dough_clip
+
+    clip = make_dough_clip(seed=1, n_frames=24, size=(160, 120), dough_size=40)
+    d = tmp_path / "clip"
+    (d / "img").mkdir(parents=True)
+    (d / "masks").mkdir()
+    for i in range(len(clip)):
+        cv2.imwrite(str(d / "img" / f"{i:05d}.jpg"), cv2.cvtColor(clip.frame(i), cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(d / "masks" / f"{i:05d}.png"), clip.mask(i).astype(np.uint8) * 255)
+    np.savetxt(d / "groundtruth_rect.txt", clip.boxes, delimiter=",", fmt="%.0f")
+    out = tmp_path / "out"
+    args = ["track", str(d), "--out", str(out), "--quiet", "--no-video", "--mask-refine", "grabcut",
+            "--set", "radius=3", "max_cells=16", "n=4"]
+    assert cli.main(args) == 0
+    assert "refined by grabcut" in capsys.readouterr().out
+    seg = json.loads((out / "metrics.json").read_text())["segmentation"]
+    assert seg["mask_refine"] == "grabcut" and 0 <= seg["j_mean"] <= 1 and "f_mean" in seg
+    assert 0 <= seg["unrefined"]["j_mean"] <= 1 and "f_mean" in seg["unrefined"]
+    pngs = sorted(p.name for p in (out / "masks").iterdir())
+    written = [cv2.imread(str(out / "masks" / n), cv2.IMREAD_GRAYSCALE) > 127 for n in pngs]
+    assert metrics.summarize_masks(written, load_clip(d).masks)["j_mean"] == pytest.approx(seg["j_mean"])
+    with pytest.raises(SystemExit) as e:  # argparse: a one-line error, exit 2
+        cli.main(["track", str(d), "--mask-refine", "snake"])
+    assert e.value.code == 2
