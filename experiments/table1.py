@@ -14,7 +14,11 @@ Outputs under ``--out`` (default ``runs/table1``):
   runs that have a file (``--retry-failed`` reruns the failed ones), so a failure part-way keeps
   everything that finished.
 - ``table1.md`` / ``table1.json``: the tables (dough phases, real clips), the means and the winner
-  of each row (highest SR, then lowest TE until failure).
+  of each row (highest SR, then lowest TE until failure); on the clips with masks (DAVIS, the dough
+  phases) also the DAVIS mask J mean (and F mean) per filter: the step's own object mask
+  (``StepOutput.mask``, upsampled by :func:`jwnn.track.mask.result_masks`) against the clip's masks,
+  frames 1..T-1 (:func:`jwnn.metrics.summarize_masks`). A result file of a clip with masks that has
+  no J yet (written before the masks were scored) is rerun.
 - ``fig8_<clip>.png``: TE over time, one line per filter (``jwnn.viz.plot_errors``), and
   ``fig8_dough_phases.png`` with the five phases one after the other, as the paper's Fig. 8.
 
@@ -24,7 +28,7 @@ XLA, BLAS and OpenCV so that they do not fight over the cores. GrabCut runs on t
 
     python experiments/table1.py [--clips ../shared/clips] [--out runs/table1] [--workers 2]
                                  [--filters gregor,grabcut,otsu,kalman,kirsch,graycolour]
-                                 [--only-clips a,b] [--no-real] [--no-dough] [--skip-grabcut]
+                                 [--only-clips a,b] (e.g. davis_blackswan,davis_car-shadow) [--no-real] [--no-dough] [--skip-grabcut]
                                  [--retry-failed] [--report-only]
 """
 from __future__ import annotations
@@ -135,6 +139,12 @@ def measure(result, clip) -> dict:
     }
     assert np.isclose(uf_mean, m["te_until_failure"], equal_nan=True), (uf_mean, m["te_until_failure"])
     series = {"te": np.where(valid, te, np.nan).tolist(), "ce": np.where(valid, ce, np.nan).tolist()}
+    if clip.masks is not None and len(clip) > 1:  # the step's mask is kept even with keep_images=False
+        from jwnn.track.mask import result_masks
+
+        seg = metrics.summarize_masks(result_masks(result, clip), clip.masks, per_frame=True)
+        out.update({k: seg[k] for k in metrics.SEG_KEYS})
+        series["j"] = seg["j"].tolist()
     return out, series
 
 
@@ -165,13 +175,20 @@ def _worker_init():
     cv2.setNumThreads(1)
 
 
-def _done(path: Path, retry_failed: bool) -> bool:
+def has_masks(task: dict) -> bool:
+    """Whether the task's clip has object masks (the dough phases always; a folder with masks/)."""
+    return task["kind"] == DOUGH or (Path(task["path"]) / "masks").is_dir()
+
+
+def _done(path: Path, retry_failed: bool, task: dict | None = None) -> bool:
     if not path.is_file():
         return False
     try:
         rec = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return False
+    if task is not None and "metrics" in rec and "j_mean" not in rec["metrics"] and has_masks(task):
+        return False  # written before the masks were scored: rerun for its J
     return not (retry_failed and "error" in rec)
 
 
@@ -185,7 +202,7 @@ def _cost(task: dict, filt: str) -> float:
 def run_all(tasks: list[dict], filters: list[str], out: Path, workers: int, retry_failed: bool) -> list[dict]:
     from tqdm.auto import tqdm
 
-    todo = [(t, f) for t in tasks for f in filters if not _done(result_path(out, t, f), retry_failed)]
+    todo = [(t, f) for t in tasks for f in filters if not _done(result_path(out, t, f), retry_failed, t)]
     todo.sort(key=lambda tf: -_cost(*tf))
     skipped = len(tasks) * len(filters) - len(todo)
     if skipped:
@@ -253,6 +270,9 @@ def build_rows(tasks: list[dict], filters: list[str], results: dict) -> dict:
                 row[f] = {k: rec["metrics"][k] for k in ("te", "te_std", "te_until_failure", "te_until_failure_std",
                                                           "sr", "ce", "te_robust", "fps", "frames")}
                 row["frames"] = rec["metrics"]["frames"]
+                for k in ("j_mean", "f_mean"):
+                    if k in rec["metrics"]:
+                        row[f][k] = rec["metrics"][k]
         row["winner"] = winner(row, filters)
         rows[t["name"]] = row
     return rows
@@ -273,6 +293,11 @@ def mean_row(rows: dict, filters: list[str]) -> dict:
                   "te_until_failure": float(np.average(uf[good], weights=w[good])) if good.any() else float("nan"),
                   "te_until_failure_std": float(np.std(uf[good])) if good.any() else float("nan"),
                   "sr": float(np.mean([m["sr"] for m in ok])), "rows": len(ok)}
+        js = [m["j_mean"] for m in ok if "j_mean" in m]
+        if js:  # plain mean over the rows with masks (DAVIS's way: mean of the per-clip means)
+            out[f]["j_mean"] = float(np.mean(js))
+            out[f]["f_mean"] = float(np.mean([m["f_mean"] for m in ok if "f_mean" in m]))
+            out[f]["j_rows"] = len(js)
     out["winner"] = winner(out, filters)
     out["wins"] = {f: sum(1 for r in rows.values() if r.get("winner") == f) for f in filters}
     return out
@@ -296,6 +321,28 @@ def markdown_table(title: str, rows: dict, filters: list[str]) -> str:
                 cells += [_pm(m["te"], m["te_std"]), _pm(m["te_until_failure"], m["te_until_failure_std"]),
                           f"{100 * m['sr']:.0f}"]
         cells.append(LABELS.get(row.get("winner"), "-") if row.get("winner") else "-")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def j_table(title: str, rows: dict, filters: list[str]) -> str | None:
+    """Mask J mean (F mean) per filter, one row per clip with masks (None when no row has J)."""
+    have = {n: r for n, r in rows.items() if any("j_mean" in (r.get(f) or {}) for f in filters)}
+    if not have:
+        return None
+    lines = [f"### {title}", "", "| clip | " + " | ".join(f"{LABELS.get(f, f)} J (F)" for f in filters) + " | best J |",
+             "|---|" + "---:|" * len(filters) + "---|"]
+    for name, row in have.items():
+        cells = [name.replace(f"{DOUGH}:", "")]
+        js = {}
+        for f in filters:
+            m = row.get(f) or {}
+            if "j_mean" in m:
+                js[f] = m["j_mean"]
+                cells.append(f"{m['j_mean']:.3f} ({m['f_mean']:.3f})")
+            else:
+                cells.append("failed" if "error" in m else "-")
+        cells.append(LABELS.get(max(js, key=js.get), "-") if js else "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -333,6 +380,10 @@ def report(out: Path, tasks: list[dict], filters: list[str], log: list[dict]) ->
         md.append("")
         md.append("wins: " + ", ".join(f"{LABELS.get(f, f)} {n}" for f, n in mean["wins"].items()))
         md.append("")
+        jt = j_table(f"{titles[g]}: mask J mean (F mean), DAVIS measures over frames 1..T-1 of the step's mask",
+                     {**rows, "mean": mean}, filters)
+        if jt:
+            md += [jt, ""]
     failed = [(k, v["error"]) for k, v in results.items() if "error" in v]
     if failed:
         md += ["## Failed runs", ""] + [f"- {c} / {f}: {e}" for (c, f), e in failed] + [""]
