@@ -24,7 +24,7 @@ pytest.importorskip("ipykernel", reason="the notebooks extra is not installed (p
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
 CLIPS = ROOT.parent / "shared" / "clips"  # as tests/conftest.py: read in place, never copied
-NAMES = ["01_tour.ipynb", "02_filters.ipynb", "03_compare.ipynb"]
+NAMES = ["01_tour.ipynb", "02_filters.ipynb", "03_compare.ipynb", "04_segmentation.ipynb"]
 KERNEL = "python3"
 TIMEOUT_S = 600  # per cell
 
