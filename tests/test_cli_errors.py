@@ -216,7 +216,7 @@ def test_rerun_removes_stale_outputs(otb, tmp_path, capfd):
     assert {"track.mp4", "te.png", "boxes.txt", "metrics.json"} <= {p.name for p in out.iterdir()}
     rc, _, err = run_cli(capfd, "track", otb, "--out", out, "--no-video", *SET)
     assert rc == 0 and err == ""  # not a terminal: no progress bars, no cursor codes
-    assert sorted(p.name for p in out.iterdir()) == ["boxes.txt", "metrics.json", "te.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["boxes.txt", "masks", "metrics.json", "te.png"]
 
 
 # ----------------------------------------------------------------------------- eval

@@ -248,7 +248,7 @@ def test_real_davis_masks_match_the_reference(shared_clips):
 def retina_mental(draw):
     h, w = draw(st.sampled_from([(1, 1), (1, 6), (2, 2), (5, 4), (9, 11)]))  # few shapes: few compilations
     r = draw(arrays(np.float32, (h, w), elements=st.sampled_from([0.0, 1.0, 2.0])))
-    mi = draw(arrays(np.float32, (h, w), elements=st.floats(0, 1, width=32)))
+    mi = draw(arrays(np.float32, (h, w), elements=st.floats(0, 1, width=32, allow_subnormal=False)))  # XLA:CPU flushes subnormals
     return r, mi
 
 
