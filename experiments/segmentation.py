@@ -165,6 +165,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--clips", type=Path, default=DEFAULT_CLIPS)
     ap.add_argument("--thresholds", default="0,0.1,0.25,0.5,0.75")
+    ap.add_argument("--mask-source", default=TrackerConfig().mask_source, choices=("support", "colour", "both"),
+                    help="the default tracker's mask rule (TrackerConfig.mask_source)")
     ap.add_argument("--dough", action=argparse.BooleanOptionalAction, default=True,
                     help="also the generated dough clip (300 frames, exact masks), scored apart")
     ap.add_argument("--only", default="", help="comma-separated clip names (default: every clip with masks)")
@@ -179,7 +181,7 @@ def main(argv=None):
         paths = [p for p in paths if p.name in only]
     if not paths:
         raise SystemExit(f"no clips with masks/ in {args.clips}")
-    config = TrackerConfig()
+    config = TrackerConfig(mask_source=args.mask_source)
     out = {"davis": run(paths, thresholds, config, refine=args.refine)}
     if args.dough:
         out["dough"] = run([make_dough_clip(seed=0)], thresholds, config, timed=False, refine=args.refine)

@@ -51,6 +51,7 @@ class Filter(NamedTuple):
     apply: Callable  # apply(fstate, region, geom) -> (bits, fstate')
     bits_per_cell: int  # B: bits has shape [Hr, Wr, B] uint8 in {0,1}
     jittable: bool  # False for host filters (GrabCut), which run through jax.pure_callback
+    planes: tuple = ()  # ((code, first plane, last plane + 1), ...) of a filter made of several codes
 
 
 # ----------------------------------------------------------------------------------------------

@@ -184,4 +184,7 @@ def multi(
         bits = jnp.concatenate([code(c, region, geom, model, idx) for c in codes], axis=-1)
         return bits.astype(jnp.uint8), fstate
 
-    return Filter(name="multi", init=init, apply=apply, bits_per_cell=sum(planes[c] for c in codes), jittable=True)
+    starts = [sum(planes[c] for c in codes[:i]) for i in range(len(codes))]
+    layout = tuple((c, a, a + planes[c]) for c, a in zip(codes, starts))
+    return Filter(name="multi", init=init, apply=apply, bits_per_cell=sum(planes[c] for c in codes), jittable=True,
+                  planes=layout)

@@ -67,6 +67,9 @@ class TrackerConfig:
     mask_threshold: the object mask (``StepOutput.mask``, :mod:`jwnn.track.mask`) holds the cells
         whose RAMs' mean vote is above it (two-class memory), or, for the single memory, where
         the retina is on and the normalised mental image is above it; then a 3x3 majority.
+    mask_source: two-class memory with the colour-likelihood code: the mask is the ``support``
+        above ``mask_threshold``, the cells whose ``colour`` posterior is above 0.5 (the default: J 0.403
+        against 0.366 for the support on four DAVIS clips, experiments/segmentation.py), or ``both``.
     box_refit: the reported box moves this share of the way from the tracking window to the
         bounding box of the object mask [0: the window itself]; the tracking window is not changed.
     subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
@@ -108,6 +111,7 @@ class TrackerConfig:
     learn_threshold: float = 0.0
     subcell: bool = True
     mask_threshold: float = 0.0
+    mask_source: str = "colour"
     box_refit: float = 0.0
     recover: bool = True
     lost_threshold: float = 0.3
@@ -141,6 +145,8 @@ class TrackerConfig:
             raise ValueError(f"cap {self.cap} does not fit counter_dtype {self.counter_dtype} (max {limit})")
         if self.memory not in MEMORIES:
             raise ValueError(f"memory must be one of {MEMORIES}; got {self.memory!r}")
+        if self.mask_source not in ("support", "colour", "both"):
+            raise ValueError(f"mask_source must be support, colour or both; got {self.mask_source!r}")
         if self.vote not in VOTES:
             raise ValueError(f"vote must be one of {VOTES}; got {self.vote!r}")
         for name in ("subcell", "recover"):

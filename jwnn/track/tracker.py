@@ -211,6 +211,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
     windows = {st: make_window(mapping, R, st) for st in sorted(strides_used)}
     geoms = {st: Geometry((h, w), R * st) for st in windows}
     two_class = config.memory == "two_class"
+    colour_planes = next(((a, b) for c, a, b in filt.planes if c == "likelihood"), None)  # the colour likelihood
     policy = POLICIES[config.policy]
     strength = min(config.init_repeats, config.cap)
     dtype = jnp.dtype(config.counter_dtype)
@@ -261,8 +262,12 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         plain_xy, robust_xy = to_xy(c_plain), to_xy(c_rob)
         retina_plane = mental.as_plane(retina_bits.astype(jnp.float32))
         support = mental.support_image(votes, mapping)  # [h, w]
-        if two_class:  # the cells whose RAMs vote for the object
+        if two_class:  # the cells whose RAMs vote for the object, and / or whose colour is the target's
             on = support > config.mask_threshold
+            if colour_planes is not None and config.mask_source != "support":
+                a, b = colour_planes
+                colour = 2 * retina_bits[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # posterior > 0.5
+                on = colour if config.mask_source == "colour" else on & colour
         else:  # the retina bits on where the learned shape is (the papers' filters are foreground masks)
             on = (retina_plane > 0) & (mental.normalise(mi) > config.mask_threshold)
         mask = cell_mask_of(on)
