@@ -111,71 +111,247 @@ def window_addresses(region_bits, index, weights):
     return jnp.einsum("pjk,k->pj", bits.astype(jnp.int32), weights)  # [P, N]
 
 
+# -- the packed kernels -------------------------------------------------------------------------
+#
+# The region is packed so one uint32 word holds the 2R+1 horizontal window positions of a cell
+# (``pack_region``); ``window.words`` then says which word every tuple bit reads at each vertical
+# displacement. Two kernels read the packed words:
+#
+# - the *bitset* kernel (n <= 8, the tracker's case): the memory is first thresholded into a bitset,
+#   ``2**n / 32`` uint32 words per RAM (``bit_table``). A RAM's answer at one position is then bit
+#   ``a & 31`` of word ``a >> 5``: the word is chosen by a select tree on the address's top bits and
+#   the bit by a variable shift, so the whole map is elementwise vector code reduced in one fused
+#   loop, with no per-position gather from the counters. RAMs are grouped ``LANES`` at a time
+#   (``[G, ..., LANES]``) so the innermost loop runs over 32 RAMs, the vector axis.
+# - the *gather* kernel (any n <= 16): addresses ``[.., N, dy, dx]`` from the packed words, then one
+#   flat gather from the counters.
+#
+# Both take K memories and R regions at once: ``[B, K, N, 2**n]`` counters and ``[B, R, ...]`` regions
+# give ``[B, R, K, 2R+1, 2R+1]`` counts (B: a vmapped batch, paired item by item). The packed words
+# and addresses are computed once per region and looked up in every memory.
+
+LANES = 32  # RAMs per vector group in the bitset kernel
+BITSET_MAX_N = 8  # the select tree picks one of 2**(n-5) words: at most 8 (n <= 8)
+_PACK_CHUNK = 24  # window positions packed per f32 dot: sums of distinct powers below 2**24 are exact
+
+
+def _take(flat, idx):
+    """``flat[idx]`` for a 1-D array and in-range int32 indices of any shape (one XLA gather)."""
+    dn = jax.lax.GatherDimensionNumbers(offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,))
+    return jax.lax.gather(flat, idx[..., None], dn, (1,), mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+
+
+def _pack_matrices(window: Window):
+    """``[C, Wr, w]`` float32 0/2**i matrices: column x of chunk c sums positions x + dx * s."""
+    wr, w = window.region_shape[1], window.retina_shape[1]
+    mats = []
+    for c0 in range(0, window.side, _PACK_CHUNK):
+        m = np.zeros((wr, w), np.float32)
+        for dx in range(c0, min(window.side, c0 + _PACK_CHUNK)):
+            m[np.arange(w) + dx * window.stride, np.arange(w)] = 2.0 ** (dx - c0)
+        mats.append(m)
+    return np.stack(mats)
+
+
 def pack_region(region_bits, window: Window):
-    """Pack the region so one uint32 holds the ``2R+1`` horizontal positions of a retina cell.
+    """Pack regions so one uint32 holds the ``2R+1`` horizontal positions of a retina cell.
 
-    ``packed[y, x, b] = sum_dx bits[y, x + dx * s, b] << dx`` for the retina's ``w`` columns;
-    returns the flattened words plus one trailing zero word (the ``pad0`` cell).
+    ``packed[y, x, b] = sum_dx bits[y, x + dx * s, b] << dx`` for the retina's ``w`` columns, plus one
+    zero row at the bottom (the word ``window.words`` uses for ``pad0`` slots). ``region_bits``:
+    ``window.region_shape`` or ``[M, *window.region_shape]``; returns ``[(Hr + 1) * w * B]`` or
+    ``[M, (Hr + 1) * w * B]`` words.
+
+    The packing is a float32 matrix product (exact: 0/1 times distinct powers of two below 2**16),
+    which XLA keeps as its own operation: an elementwise packing would be fused into the gather
+    that reads it and recomputed for every word read.
     """
-    r, s = window.radius, window.stride
-    bits = region_bits.reshape(window.region_shape[:2] + (-1,))  # [Hr, Wr, B]
-    w = window.retina_shape[1]
-    acc = jnp.zeros((bits.shape[0], w, bits.shape[2]), jnp.uint32)
-    for dx in range(2 * r + 1):  # static unroll over the 2R+1 columns: one fused elementwise op
-        acc = acc | (bits[:, dx * s : dx * s + w].astype(jnp.uint32) << dx)
-    return jnp.concatenate([acc.reshape(-1), jnp.zeros((1,), jnp.uint32)])
+    hr, wr = window.region_shape[:2]
+    single = region_bits.ndim == len(window.region_shape)
+    planes = int(np.prod(window.region_shape[2:], dtype=int))
+    bits = region_bits.reshape((-1, hr, wr, planes))  # [M, Hr, Wr, B]
+    bits = jnp.pad(bits.astype(jnp.float32), ((0, 0), (0, 1), (0, 0), (0, 0)))  # [M, Hr+1, Wr, B]
+    rows = jnp.swapaxes(bits, 2, 3).reshape(-1, wr)  # [M*(Hr+1)*B, Wr]
+    packed = None
+    for c, mat in enumerate(_pack_matrices(window)):
+        part = jnp.matmul(rows, jnp.asarray(mat), precision=jax.lax.Precision.HIGHEST)  # [M*(Hr+1)*B, w]
+        part = part.astype(jnp.uint32) << (c * _PACK_CHUNK)
+        packed = part if packed is None else packed | part
+    w = packed.shape[-1]
+    packed = jnp.swapaxes(packed.reshape(-1, hr + 1, planes, w), 2, 3).reshape(bits.shape[0], -1)  # [M, (Hr+1)*w*B]
+    return packed[0] if single else packed
 
 
-def _packed_counts(counters, region_bits, window: Window, weights, threshold, counters_batched: bool):
-    """``[B, 2R+1, 2R+1]`` response counts of a batch of regions ``[B, ...]`` (explicit batch).
+def _lane_words(window: Window) -> np.ndarray:
+    """``window.words [n, N, dy]`` -> ``[n, G, dy, LANES]``, RAMs padded to ``G * LANES`` with the zero word."""
+    words = np.asarray(window.words)
+    n, num, side = words.shape
+    groups = -(-num // LANES)
+    zero = window.region_shape[0] * window.retina_shape[1] * int(np.prod(window.region_shape[2:], dtype=int))
+    out = np.full((n, groups * LANES, side), zero, np.int32)
+    out[:, :num] = words
+    return np.ascontiguousarray(out.reshape(n, groups, LANES, side).transpose(0, 1, 3, 2))
 
-    Everything is flat gathers with the batch folded into the indices, which XLA runs much faster
-    than gathers with batching dimensions. ``counters``: ``[B, N, 2**n]`` when ``counters_batched``
-    else one shared ``[N, 2**n]``.
+
+def bit_table(counters, threshold=0):
+    """Thresholded bitset of counters ``[..., N, 2**n]`` -> ``[..., H, G, LANES]`` uint32, ``H = max(2**n / 32, 1)``.
+
+    Bit ``i`` of word ``[h, g, l]`` is ``counters[g * LANES + l, 32 * h + i] > threshold``; RAMs past
+    ``N`` (padding to ``G * LANES``) are all zero.
     """
-    b = region_bits.shape[0]
-    packed = jax.vmap(lambda x: pack_region(x, window))(region_bits)  # [B, L] elementwise, no gathers
-    length = packed.shape[1]
-    idx = jnp.asarray(window.words)[None] + (jnp.arange(b, dtype=jnp.int32) * length)[:, None, None, None]
-    words = packed.reshape(-1).at[idx].get(mode="clip")  # [B, n, N, dy]
-    dxs = jnp.arange(window.side, dtype=jnp.uint32)
+    *lead, num, locs = counters.shape
+    batch = int(np.prod(lead, dtype=int))
+    hit = (counters > threshold).reshape(batch, num, locs)  # [M, N, L]
+    if locs >= 32:
+        # 4 hit bytes per uint32, then a multiply gathers the bytes' low bits into a nibble
+        quads = jax.lax.bitcast_convert_type(hit.astype(jnp.uint8).reshape(batch, num, locs // 4, 4), jnp.uint32)
+        nib = ((quads * jnp.uint32(0x00204081)) >> 21) & 15  # [M, N, L/4] bits 0..3 = bytes 0..3
+        shifts = 4 * jnp.arange(8, dtype=jnp.uint32)
+        table = (nib.reshape(batch, num, locs // 32, 8) << shifts).sum(-1, dtype=jnp.uint32)  # [M, N, H]
+    else:
+        table = (hit.astype(jnp.uint32) << jnp.arange(locs, dtype=jnp.uint32)).sum(-1, dtype=jnp.uint32)[..., None]
+    words_per = table.shape[-1]
+    groups = -(-num // LANES)
+    # transpose to [M, H, G, LANES] with one gather (XLA then keeps the table as its own buffer
+    # instead of recomputing it inside the kernel for every position)
+    perm = np.full((batch, words_per, groups * LANES), batch * num * words_per, np.int32)
+    m, h, j = np.meshgrid(np.arange(batch), np.arange(words_per), np.arange(num), indexing="ij")
+    perm[:, :, :num] = (m * num + j) * words_per + h
+    flat = jnp.concatenate([table.reshape(-1), jnp.zeros((1,), jnp.uint32)])
+    return _take(flat, jnp.asarray(perm.reshape(batch, words_per, groups, LANES))).reshape(
+        (*lead, words_per, groups, LANES))
+
+
+def _bitset_counts(tables, words, places):
+    """``tables [B, K, H, G, LANES]`` and lane words ``[B, R, n, G, dy, LANES]`` -> ``[B, R, K, dy, dx]`` counts."""
+    side = words.shape[-2]
+    dxs = jnp.arange(side, dtype=jnp.uint32)[:, None]  # [dx, 1]
+
+    def bit(k):  # [B, R, 1, G, dy, dx, LANES] bit k of every tuple at every position
+        return (words[:, :, None, k, :, :, None, :] >> dxs) & 1
+
+    low = None  # [B, R, 1, G, dy, dx, LANES] address bits below 5: the bit within a word
+    for k, p in enumerate(places):
+        if p < 5:
+            t = bit(k) << p
+            low = t if low is None else low | t
+    if low is None:
+        low = jnp.zeros((), jnp.uint32)
+    cands = [tables[:, None, :, h, :, None, None, :] for h in range(tables.shape[2])]  # [B, 1, K, G, 1, 1, LANES]
+    for k in sorted((k for k, p in enumerate(places) if p >= 5), key=lambda k: places[k]):
+        sel = bit(k) != 0  # lowest word-index bit first: pairs (2i, 2i+1) differ in it
+        cands = [jnp.where(sel, cands[2 * i + 1], cands[2 * i]) for i in range(len(cands) // 2)]
+    hit = (cands[0] >> low) & 1  # [B, R, K, G, dy, dx, LANES]
+    return hit.astype(jnp.int32).sum((3, 6))  # [B, R, K, dy, dx]
+
+
+def _gather_counts(counters, words, places, threshold):
+    """``counters [Bc, K, N, L]`` and words ``[B, R, n, N, dy]`` -> ``[B, R, K, dy, dx]`` counts."""
+    side = words.shape[-1]
+    bc, k, num, locs = counters.shape
+    dxs = jnp.arange(side, dtype=jnp.uint32)
     addr = None
-    for k in range(words.shape[1]):  # static unroll over the n bits of a tuple
-        place = int(weights[k]).bit_length() - 1
-        term = ((words[:, k, :, :, None] >> dxs) & 1).astype(jnp.int32) << place  # [B, N, dy, dx]
+    for i, p in enumerate(places):  # static unroll over the n bits of a tuple
+        term = ((words[:, :, i, :, :, None] >> dxs) & 1).astype(jnp.int32) << p  # [B, R, N, dy, dx]
         addr = term if addr is None else addr | term
-    num, locs = counters.shape[-2], counters.shape[-1]
-    offs = (jnp.arange(num, dtype=jnp.int32) * locs)[None, :, None, None]
-    if counters_batched:
-        offs = offs + (jnp.arange(b, dtype=jnp.int32) * num * locs)[:, None, None, None]
-    vals = counters.reshape(-1).at[addr + offs].get(mode="clip")  # [B, N, dy, dx]
-    return (vals > threshold).sum(1, dtype=jnp.int32)  # [B, dy, dx]
+    mem = (jnp.arange(bc, dtype=jnp.int32)[:, None, None] * k + jnp.arange(k, dtype=jnp.int32)) * num  # [Bc, 1, K]
+    offs = (mem[..., None] + jnp.arange(num, dtype=jnp.int32)) * locs  # [Bc, 1, K, N]
+    vals = _take(counters.reshape(-1), addr[:, :, None] + offs[..., None, None])  # [B, R, K, N, dy, dx]
+    return (vals > threshold).sum(3, dtype=jnp.int32)
+
+
+def _counts(counters, regions, window: Window, places: tuple, threshold):
+    """``counters [Bc, K, N, 2**n]`` x ``regions [Br, R, *region_shape]`` -> ``[B, R, K, dy, dx]`` counts.
+
+    ``Bc`` and ``Br`` are equal or 1 (broadcast). Everything is flat gathers with the batch folded
+    into the indices, which XLA runs much faster than gathers with batching dimensions.
+    """
+    br, r = regions.shape[:2]
+    packed = pack_region(regions.reshape((br * r,) + tuple(window.region_shape)), window)  # [Br*R, Lp]
+    length = packed.shape[1]
+    n = len(places)
+    fast = n <= BITSET_MAX_N
+    base = _lane_words(window) if fast else np.asarray(window.words)  # [n, G, dy, LANES] | [n, N, dy]
+    item = (jnp.arange(br * r, dtype=jnp.int32) * length).reshape((br, r) + (1,) * base.ndim)
+    words = _take(packed.reshape(-1), jnp.asarray(base) + item)  # [Br, R, n, ...]
+    if fast:
+        return _bitset_counts(bit_table(counters, threshold), words, places)
+    return _gather_counts(counters, words, places, threshold)
+
+
+def _places(weights) -> tuple:
+    return tuple(int(v).bit_length() - 1 for v in np.asarray(weights))
+
+
+def _check_packed(window: Window, num: int) -> None:
+    if window.words is None:
+        raise ValueError("the packed kernels need a shared-mapping window with R <= 15 (window.words)")
+    if num != window.words.shape[1]:
+        raise ValueError(f"counters have {num} RAMs; the window's mapping has {window.words.shape[1]}")
+
+
+def _batched_counts(window: Window, places: tuple, threshold):
+    """``f(counters [K, N, L], regions [R, ...]) -> [R, K, dy, dx]``.
+
+    Under ``jax.vmap`` the batch runs as a compiled loop over its items (``lax.map``): each item's
+    working set (packed words, one bitset or memory) then stays in cache, which on a CPU is several
+    times faster than one kernel over the whole batch at once (measured: 32 items, 8 vs 46 ms).
+    """
+
+    def one(c, x):
+        return _counts(c[None], x[None], window, places, threshold)[0]
+
+    @jax.custom_batching.custom_vmap
+    def counts(c, x):
+        return one(c, x)
+
+    @counts.def_vmap
+    def _rule(axis_size, in_batched, c, x):
+        c_batched, x_batched = in_batched
+        if c_batched and x_batched:
+            return jax.lax.map(lambda cx: one(*cx), (c, x)), True
+        if c_batched:
+            return jax.lax.map(lambda ci: one(ci, x), c), True
+        return jax.lax.map(lambda xi: one(c, xi), x), True
+
+    return counts
 
 
 def packed_counts(counters, region_bits, window: Window, weights, threshold=0):
-    """``[2R+1, 2R+1]`` counts with the packed kernel.
+    """``[2R+1, 2R+1]`` counts of one memory ``[N, 2**n]`` on one region, with the packed kernel."""
+    _check_packed(window, counters.shape[-2])
+    f = _batched_counts(window, _places(weights), threshold)
+    return f(counters[None], region_bits[None])[0, 0]
 
-    Under ``jax.vmap`` the batch runs as a compiled loop over its items (``lax.map``): each item's
-    working set (packed words, addresses, one memory) then stays in cache, which on a CPU is
-    several times faster than one wide batched gather over all memories at once.
+
+def memories_counts(counters, region_bits, window: Window, weights, threshold=0):
+    """``[K, 2R+1, 2R+1]`` counts of K memories ``[K, N, 2**n]`` on ONE region (same mapping).
+
+    One compiled kernel: the packed words (and, for n > 8, the addresses) are computed once and
+    looked up in all K memories (e.g. an object memory and a surroundings memory).
     """
-    weights = tuple(int(v) for v in np.asarray(weights))
+    if counters.ndim != 3:
+        raise ValueError(f"memories_counts takes counters [K, N, 2**n]; got shape {counters.shape}")
+    if tuple(region_bits.shape) != tuple(window.region_shape):
+        raise ValueError(f"region bits have shape {tuple(region_bits.shape)}; the window expects {window.region_shape}")
+    _check_packed(window, counters.shape[-2])
+    return _batched_counts(window, _places(weights), threshold)(counters, region_bits[None])[0]
 
-    @jax.custom_batching.custom_vmap
-    def counts(c, bits):
-        return _packed_counts(c, bits[None], window, weights, threshold, False)[0]
 
-    @counts.def_vmap
-    def _batched(axis_size, in_batched, c, bits):
-        c_batched, bits_batched = in_batched
-        if not bits_batched:
-            bits = jnp.broadcast_to(bits, (axis_size,) + bits.shape)
-        if not c_batched:
-            return jax.lax.map(lambda x: _packed_counts(c, x[None], window, weights, threshold, False)[0], bits), True
-        one = lambda cx: _packed_counts(cx[0], cx[1][None], window, weights, threshold, False)[0]
-        return jax.lax.map(one, (c, bits)), True
+def regions_counts(counters, regions, window: Window, weights, threshold=0):
+    """Counts of R regions ``[R, *region_shape]`` (e.g. scales) against one memory ``[N, 2**n]``
+    (-> ``[R, 2R+1, 2R+1]``) or against each of K memories ``[K, N, 2**n]`` (-> ``[R, K, 2R+1, 2R+1]``).
 
-    return counts(counters, region_bits)
+    One compiled kernel for every (region, memory) pair.
+    """
+    if tuple(regions.shape[1:]) != tuple(window.region_shape):
+        raise ValueError(f"regions have shape {tuple(regions.shape)}; expected [R, *{window.region_shape}]")
+    if counters.ndim not in (2, 3):
+        raise ValueError(f"counters must be [N, 2**n] or [K, N, 2**n]; got shape {counters.shape}")
+    _check_packed(window, counters.shape[-2])
+    f = _batched_counts(window, _places(weights), threshold)
+    if counters.ndim == 2:
+        return f(counters[None], regions)[:, 0]
+    return f(counters, regions)
 
 
 def response_map(counters, region_bits, window: Window, weights, threshold=0, method: str = "auto") -> ResponseMap:
