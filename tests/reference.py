@@ -50,8 +50,8 @@ def ref_response(M: np.ndarray, addrs, b: int = 0) -> int:
     return sum(1 for j, a in enumerate(addrs) if M[j, a] > b)
 
 
-def ref_response_map(M, region, cells, retina_shape, radius, stride, msb=True, per_position=False):
-    """Loop over every window position: cut the retina out of the region, address, count."""
+def ref_response_map(M, region, cells, retina_shape, radius, stride, msb=True, per_position=False, b=0):
+    """Loop over every window position: cut the retina out of the region, address, count (> b)."""
     h, w = retina_shape[:2]
     side = 2 * radius + 1
     out = np.zeros((side, side), np.int64)
@@ -62,8 +62,35 @@ def ref_response_map(M, region, cells, retina_shape, radius, stride, msb=True, p
             p = i * side + j
             mem = M[p] if per_position else M
             cl = cells[p] if per_position else cells
-            out[i, j] = ref_response(mem, ref_addresses(retina, cl, msb))
+            out[i, j] = ref_response(mem, ref_addresses(retina, cl, msb), b)
     return out
+
+
+def ref_memories_counts(Ms, region, cells, retina_shape, radius, stride, msb=True, b=0):
+    """K memories ``[K, N, L]`` on one region: ``[K, 2R+1, 2R+1]``, each memory's own map."""
+    return np.stack([ref_response_map(M, region, cells, retina_shape, radius, stride, msb, b=b) for M in Ms])
+
+
+def ref_regions_counts(M, regions, cells, retina_shape, radius, stride, msb=True, b=0):
+    """R regions against one memory ``[N, L]`` -> ``[R, 2R+1, 2R+1]``, or against each of K memories
+    ``[K, N, L]`` -> ``[R, K, 2R+1, 2R+1]``."""
+    if M.ndim == 2:
+        return np.stack([ref_response_map(M, x, cells, retina_shape, radius, stride, msb, b=b) for x in regions])
+    return np.stack([ref_memories_counts(M, x, cells, retina_shape, radius, stride, msb, b) for x in regions])
+
+
+def ref_bit_table(M, b=0, lanes=32):
+    """The bitset of ``M [N, L] > b`` as ``[H, G, lanes]`` uint32 words (bit i of [h, g, l] is
+    ``M[g * lanes + l, 32 h + i] > b``; RAMs past N are zero)."""
+    num, locs = M.shape
+    words = max(locs // 32, 1)
+    groups = -(-num // lanes)
+    out = np.zeros((words, groups, lanes), np.uint64)
+    for j in range(num):
+        for a in range(locs):
+            if M[j, a] > b:
+                out[a // 32, j // lanes, j % lanes] += 1 << (a % 32)
+    return out.astype(np.uint32)
 
 
 def ref_bleach(values: np.ndarray):

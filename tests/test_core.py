@@ -7,8 +7,9 @@ from hypothesis import given, settings, strategies as st
 
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window, region_shape_for, window_index
-from reference import (ref_address, ref_addresses, ref_bleach, ref_centre_of_mass, ref_forget,
-                       ref_mapping_cells, ref_mental_image, ref_response, ref_response_map, ref_train)
+from reference import (ref_address, ref_addresses, ref_bit_table, ref_bleach, ref_centre_of_mass, ref_forget,
+                       ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_regions_counts, ref_response,
+                       ref_response_map, ref_train)
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -163,8 +164,9 @@ window_cases = st.tuples(st.integers(2, 9), st.integers(2, 9), st.integers(1, 3)
 
 @settings(max_examples=15, deadline=None)
 @given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
-       msb=st.booleans(), method=st.sampled_from(["packed", "gather"]))
-def test_response_map_matches_reference(case, seed, completion, msb, method):
+       msb=st.booleans(), method=st.sampled_from(["packed", "gather"]),
+       dtype=st.sampled_from(["uint8", "uint16", "int32"]), b=st.integers(0, 2))
+def test_response_map_matches_reference(case, seed, completion, msb, method, dtype, b):
     h, w, bpc, n, radius, stride = case
     shape = (h, w) if bpc == 1 else (h, w, bpc)
     if h * w * bpc < n:
@@ -173,11 +175,78 @@ def test_response_map_matches_reference(case, seed, completion, msb, method):
     win = make_window(m, radius, stride)
     rng = np.random.default_rng(seed)
     region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
-    M = rng.integers(0, 3, (m.num_rams, 2**n)).astype(np.int32)
-    out = ram.response_map(jnp.asarray(M), jnp.asarray(region), win, m.weights, method=method)
-    ref = ref_response_map(M, region, cells_as_ref(m), shape, radius, stride, msb)
+    M = rng.integers(0, 4, (m.num_rams, 2**n)).astype(dtype)
+    out = ram.response_map(jnp.asarray(M), jnp.asarray(region), win, m.weights, threshold=b, method=method)
+    ref = ref_response_map(M, region, cells_as_ref(m), shape, radius, stride, msb, b=b)
     assert np.array_equal(np.asarray(out.counts), ref)
     assert np.allclose(np.asarray(out.fraction), ref / m.num_rams)
+
+
+@settings(max_examples=12, deadline=None)
+@given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
+       msb=st.booleans(), k=st.integers(1, 3), r=st.integers(1, 3),
+       dtype=st.sampled_from(["uint8", "uint16", "int32"]), b=st.integers(0, 2))
+def test_memories_and_regions_counts_match_reference(case, seed, completion, msb, k, r, dtype, b):
+    """K memories on one region, R regions on one memory and on K memories: the bitset kernel
+    (n <= 8) and the gather kernel (n > 8) against the per-position loop."""
+    h, w, bpc, n, radius, stride = case
+    shape = (h, w) if bpc == 1 else (h, w, bpc)
+    if h * w * bpc < n:
+        return
+    m = make_mapping(shape, n, seed, completion, "msb" if msb else "lsb")
+    win = make_window(m, radius, stride)
+    rng = np.random.default_rng(seed)
+    regions = rng.integers(0, 2, (r,) + win.region_shape).astype(np.uint8)
+    Ms = rng.integers(0, 4, (k, m.num_rams, 2**n)).astype(dtype)
+    cells = cells_as_ref(m)
+    args = (cells, shape, radius, stride, msb, b)
+    mem = ram.memories_counts(jnp.asarray(Ms), jnp.asarray(regions[0]), win, m.weights, b)
+    assert np.array_equal(np.asarray(mem), ref_memories_counts(Ms, regions[0], *args))
+    one = ram.regions_counts(jnp.asarray(Ms[0]), jnp.asarray(regions), win, m.weights, b)
+    assert np.array_equal(np.asarray(one), ref_regions_counts(Ms[0], regions, *args))
+    pairs = ram.regions_counts(jnp.asarray(Ms), jnp.asarray(regions), win, m.weights, b)
+    assert np.array_equal(np.asarray(pairs), ref_regions_counts(Ms, regions, *args))
+
+
+@settings(max_examples=10, deadline=None)
+@given(data=st.data(), num=st.integers(1, 70), n=st.integers(1, 8), b=st.integers(0, 2),
+       dtype=st.sampled_from(["uint8", "uint16", "int32"]))
+def test_bit_table_matches_reference(data, num, n, b, dtype):
+    seed = data.draw(st.integers(0, 2**16))
+    M = np.random.default_rng(seed).integers(0, 4, (num, 2**n)).astype(dtype)
+    assert np.array_equal(np.asarray(ram.bit_table(jnp.asarray(M), b)), ref_bit_table(M, b))
+
+
+@pytest.mark.parametrize("n", [8, 10])
+def test_batched_kernels_under_vmap_equal_item_by_item(n):
+    """vmap over memories, regions or both (the batch runs as a loop of the one-item kernel)."""
+    m = make_mapping((9, 8), n, 2)
+    win = make_window(m, 3)
+    rng = np.random.default_rng(n)
+    Mb = jnp.asarray(rng.integers(0, 3, (4, m.num_rams, 2**n)).astype(np.uint8))
+    xb = jnp.asarray(rng.integers(0, 2, (4,) + win.region_shape).astype(np.uint8))
+    rm = lambda M, x: ram.response_map(M, x, win, m.weights).counts
+    each = np.stack([np.asarray(rm(Mb[i], xb[i])) for i in range(4)])
+    assert np.array_equal(np.asarray(jax.vmap(rm)(Mb, xb)), each)
+    assert np.array_equal(np.asarray(jax.vmap(rm, (None, 0))(Mb[0], xb)), np.stack([rm(Mb[0], x) for x in xb]))
+    assert np.array_equal(np.asarray(jax.vmap(rm, (0, None))(Mb, xb[0])), np.stack([rm(M, xb[0]) for M in Mb]))
+    mc = lambda M, x: ram.memories_counts(M, x, win, m.weights)
+    pairs = jnp.stack([Mb[:2], Mb[2:]])  # [2 items, K = 2, N, L]
+    want = np.stack([np.asarray(mc(pairs[i], xb[i])) for i in range(2)])
+    assert np.array_equal(np.asarray(jax.vmap(mc)(pairs, xb[:2])), want)
+
+
+def test_packed_entry_point_errors():
+    m = make_mapping((6, 6), 3)
+    win = make_window(m, 2)
+    M = ram.init_counters(m)
+    with pytest.raises(ValueError, match="K, N"):
+        ram.memories_counts(M, jnp.zeros(win.region_shape, jnp.uint8), win, m.weights)
+    with pytest.raises(ValueError, match="regions have shape"):
+        ram.regions_counts(M, jnp.zeros(win.region_shape, jnp.uint8), win, m.weights)
+    other = ram.init_counters(make_mapping((6, 6), 4))
+    with pytest.raises(ValueError, match="RAMs"):
+        ram.regions_counts(other[:, :8], jnp.zeros((2,) + win.region_shape, jnp.uint8), win, m.weights)
 
 
 def test_response_map_edges_of_zero_padded_region():
