@@ -271,8 +271,8 @@ def _counts(counters, regions, window: Window, places: tuple, threshold):
     n = len(places)
     fast = n <= BITSET_MAX_N
     base = _lane_words(window) if fast else np.asarray(window.words)  # [n, G, dy, LANES] | [n, N, dy]
-    item = (jnp.arange(br * r, dtype=jnp.int32) * length).reshape((br, r) + (1,) * base.ndim)
-    words = _take(packed.reshape(-1), jnp.asarray(base) + item)  # [Br, R, n, ...]
+    item = (np.arange(br * r, dtype=np.int32) * length).reshape((br, r) + (1,) * base.ndim)
+    words = _take(packed.reshape(-1), jnp.asarray(base + item))  # [Br, R, n, ...] (constant indices)
     if fast:
         return _bitset_counts(bit_table(counters, threshold), words, places)
     return _gather_counts(counters, words, places, threshold)
