@@ -213,7 +213,7 @@ def test_two_processes_split_and_gather(tmp_path):
 def test_edge_padding_matches_numpy_pad(h, w, dh, dw, seed):
     f = np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
     dst = np.zeros((h + dh, w + dw, 3), np.uint8)
-    batch._pad_into(dst, f)
+    batch.pad_into(dst, f)
     np.testing.assert_array_equal(dst, np.pad(f, ((0, dh), (0, dw), (0, 0)), mode="edge"))
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from jwnn.baselines.hiob.online import (OcnnParams, _lax_conv, conv_same, gaussian_target,
+from jwnn.baselines.hiob.online import (OcnnParams, lax_conv, conv_same, gaussian_target,
                                         init_ocnn, make_trainer, mse)
 from jwnn.baselines.hiob.selection import SelParams, select_channels, significance
 
@@ -17,7 +17,7 @@ def _loss(conv, x, w, t):
 
 
 _g_fast = jax.jit(jax.grad(lambda x, w, t: _loss(conv_same, x, w, t), argnums=(0, 1)))
-_g_ref = jax.jit(jax.grad(lambda x, w, t: _loss(_lax_conv, x, w, t), argnums=(0, 1)))
+_g_ref = jax.jit(jax.grad(lambda x, w, t: _loss(lax_conv, x, w, t), argnums=(0, 1)))
 
 
 @settings(max_examples=4, deadline=None)
@@ -28,7 +28,7 @@ def test_conv_same_gradient_matches_autodiff(seed):
     x = jnp.asarray(rng.standard_normal((2, 7, 7, 3)), jnp.float32)
     w = jnp.asarray(rng.standard_normal((k, k, 3, 4)), jnp.float32)
     t = jnp.asarray(rng.standard_normal((2, 7, 7, 4)), jnp.float32)
-    np.testing.assert_allclose(np.asarray(conv_same(x, w)), np.asarray(_lax_conv(x, w)), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(conv_same(x, w)), np.asarray(lax_conv(x, w)), atol=1e-4)
     for a, b in zip(_g_fast(x, w, t), _g_ref(x, w, t)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-3)
 

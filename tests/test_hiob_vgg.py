@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from jwnn.baselines.hiob.tracker import _all_features
+from jwnn.baselines.hiob.tracker import all_features
 from jwnn.baselines.hiob.vgg import (VGG_MEAN_BGR, feature_size, preprocess, random_vgg_params,
                                      vgg_features)
 
@@ -58,7 +58,7 @@ PARAMS = random_vgg_params(3, WIDTHS)
 
 
 def check_against_numpy(params, rgb):
-    c4, c5 = _all_features(params, rgb)  # the tracker's jit of vgg_features
+    c4, c5 = all_features(params, rgb)  # the tracker's jit of vgg_features
     r4, r5 = np_vgg(params, rgb)
     assert c4.shape == r4.shape and c5.shape == r5.shape
     scale = max(1.0, np.abs(r4).max(), np.abs(r5).max())

@@ -48,7 +48,6 @@ from jwnn.clips import Clip
 from jwnn.track import TrackerConfig, build
 
 AXIS = "clips"
-GRIDS = ("exact", "median")
 
 
 @dataclass
@@ -115,9 +114,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     """``jax.distributed.initialize`` once (no-op for a single process or when already done)."""
     if num_processes is None or num_processes <= 1:
         return
-    from jax._src import distributed  # the public call raises when called twice
-
-    if distributed.global_state.client is not None:
+    if jax.distributed.is_initialized():  # the initialize call raises when called twice
         return
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
                                process_id=process_id)
@@ -128,13 +125,13 @@ def process_share(items: Sequence) -> list:
     return list(items)[jax.process_index()::jax.process_count()]
 
 
-def barrier(name: str, timeout_s: float = 3600.0) -> None:
+def barrier(name: str) -> None:
     """Wait until every process reaches ``name`` (no-op for one process)."""
     if jax.process_count() <= 1:
         return
-    from jax._src import distributed
+    from jax.experimental import multihost_utils
 
-    distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
+    multihost_utils.sync_global_devices(name)
 
 
 # ----------------------------------------------------------------------------- compiled group functions
@@ -180,7 +177,7 @@ def _make_compiled(group: Group, mesh: Mesh):
 
 
 # ----------------------------------------------------------------------------- the lockstep run
-def _pad_into(dst: np.ndarray, frame: np.ndarray) -> None:
+def pad_into(dst: np.ndarray, frame: np.ndarray) -> None:
     """Copy ``frame [h, w, 3]`` into ``dst [H, W, 3]``, repeating its last row and column (edge
     padding): the tracker clamps reads to the array, so a padded frame reads exactly what the real
     one reads alone, and a clip batched with larger frames is tracked as it is alone."""
@@ -349,7 +346,7 @@ def run_groups(
                     fr = frames.get((ci, t)) if ci >= 0 else None
                     if fr is None or ci in failed:
                         continue
-                    _pad_into(batch[k], fr)
+                    pad_into(batch[k], fr)
                     (new if t == 0 else run)[k] = True
                 if not (new.any() or run.any()):
                     continue

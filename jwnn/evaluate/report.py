@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from jwnn import metrics
-from jwnn.evaluate.runner import RESULTS, _atomic_write, _clean
+from jwnn.evaluate.files import atomic_write as _atomic_write, jsonable as _clean
+from jwnn.evaluate.runner import RESULTS
 
 KEYS = ("sr", "precision20", "auc", "te", "fps")
 EXTRA = ("ce", "te_until_failure", "frames")

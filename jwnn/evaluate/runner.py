@@ -20,8 +20,6 @@ compilation excluded; ``init_seconds`` is reported beside it); ``end_to_end_fps`
 from __future__ import annotations
 
 import json
-import math
-import os
 import time
 import traceback
 from pathlib import Path
@@ -32,6 +30,7 @@ from tqdm.auto import tqdm
 
 from jwnn import metrics
 from jwnn.clips import Clip, load_clip
+from jwnn.evaluate.files import atomic_write as _atomic_write, finite as _finite, jsonable as _clean
 from jwnn.interface import as_box
 
 SR_RADIUS = 10  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
@@ -49,11 +48,6 @@ class ClipRun(NamedTuple):
 
 
 # ----------------------------------------------------------------------------- metrics and files
-def _finite(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def clip_metrics(boxes, clip: Clip, mi_centres=None) -> dict:
     """The harness metrics of ``boxes [T, 4]`` on ``clip``: sr, precision20, auc, te (MI centre when
     given, else CE), te_until_failure, ce, frames (valid), sr_threshold (k), and per-frame ``ce`` / ``iou`` / ``te``."""
@@ -85,28 +79,6 @@ def result_paths(out, tracker: str, clip: str) -> tuple[Path, Path]:
     """``(boxes .txt, record .json)`` of one tracker on one clip."""
     d = Path(out) / RESULTS / tracker
     return d / f"{clip}.txt", d / f"{clip}.json"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _clean(obj):
-    """JSON-safe: NaN/inf -> None, numpy -> python."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        return _finite(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def write_boxes(path: Path, boxes) -> None:

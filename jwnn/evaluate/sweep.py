@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from jwnn.evaluate import batch, runner
+from jwnn.evaluate.files import atomic_write, jsonable
 from jwnn.track import TrackerConfig
 
 CRITERIA = ("auc", "precision20", "sr")
@@ -138,8 +139,8 @@ def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, 
     res = best(records, criterion)
     res["settings"] = {n: cfg.to_dict() for n, cfg in named}
     res["grid"] = grid
-    runner._atomic_write(Path(out) / "sweep.json", json.dumps(runner._clean(res), indent=1))
-    runner._atomic_write(Path(out) / "sweep.md", sweep_markdown(res))
+    atomic_write(Path(out) / "sweep.json", json.dumps(jsonable(res), indent=1))
+    atomic_write(Path(out) / "sweep.md", sweep_markdown(res))
     return res
 
 

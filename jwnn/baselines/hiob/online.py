@@ -26,7 +26,8 @@ class OcnnParams(NamedTuple):
     b2: jnp.ndarray  # [1]
 
 
-def _lax_conv(x, w):
+def lax_conv(x, w):
+    """SAME NHWC convolution through XLA: the reference the custom-VJP ``conv_same`` is tested against."""
     return jax.lax.conv_general_dilated(
         x, w, (1, 1), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
 
@@ -41,11 +42,11 @@ def conv_same(x, w):
     path), the kernel gradient with channels and batch swapped, the input gradient with the
     flipped kernel.
     """
-    return _lax_conv(x, w)
+    return lax_conv(x, w)
 
 
 def _conv_fwd(x, w):
-    return _lax_conv(x, w), (x, w)
+    return lax_conv(x, w), (x, w)
 
 
 def _conv_bwd(res, g):
@@ -53,7 +54,7 @@ def _conv_bwd(res, g):
     kh, kw, cin, cout = w.shape
     if kh % 2 == 0 or kw % 2 == 0:
         raise ValueError(f"conv_same needs odd kernel sides; got {kh}x{kw}")
-    dx = _lax_conv(g, jnp.flip(w, (0, 1)).transpose(0, 1, 3, 2))  # [B, H, W, Cin]
+    dx = lax_conv(g, jnp.flip(w, (0, 1)).transpose(0, 1, 3, 2))  # [B, H, W, Cin]
     xp = jnp.pad(x, ((0, 0), (kh // 2, kh // 2), (kw // 2, kw // 2), (0, 0)))
     # dw[i, j, c, o] = sum_{b, p} xp[b, p + (i, j), c] g[b, p, o]: a 'VALID' forward convolution
     # with the channels as batch, the batch as the contracted feature and g as an H x W kernel.

@@ -87,7 +87,7 @@ TINY_WIDTHS = (8, 16, 16, 16, 16)
 # ---- jit-compiled stages (module level: compiled once per shape, shared by all trackers) ----
 
 @jax.jit
-def _all_features(vgg, sroi):
+def all_features(vgg, sroi):
     """``[s, s, 3]`` uint8 -> (conv4_3 ``[m, m, C4]``, conv5_3 resized ``[m, m, C5]``)."""
     c4, c5 = vgg_features(vgg, sroi[None])
     return c4[0], c5[0]
@@ -208,7 +208,7 @@ class HiobTracker:
 
         roi = roi_square(box, frame.shape, cfg.roi_scale)
         sroi = crop_resize(frame, roi, cfg.s)
-        c4, c5 = _all_features(vgg, sroi)
+        c4, c5 = all_features(vgg, sroi)
         for name, c in (("conv4_3", c4), ("conv5_3", c5)):
             if cfg.n_features > c.shape[-1]:
                 raise ValueError(f"cannot keep {cfg.n_features} of {name}'s {c.shape[-1]} channels")
