@@ -36,11 +36,6 @@ def init_selector(key, channels: int, std: float = 1e-7) -> SelParams:
     return SelParams(w, jnp.zeros((1,), jnp.float32))
 
 
-def sel_forward(p: SelParams, feats):
-    """``[M, M, C]`` -> ``[M, M]`` (no dropout)."""
-    return _conv(feats[None], p.w)[0, :, :, 0] + p.b[0]
-
-
 def train_selector(key, feats, target, *, steps: int = 50, lr: float = 1e-6, keep: float = 0.7,
                    init_std: float = 1e-7) -> SelParams:
     """Regress ``feats`` ``[M, M, C]`` to ``target`` ``[M, M]`` for ``steps`` Adam steps (one lax.scan)."""

@@ -23,7 +23,6 @@ from .weights import VGG16_LAYERS, load_vgg16_weights
 
 VGG_MEAN_BGR = (103.939, 116.779, 123.68)
 VGG16_BLOCKS = (2, 2, 3, 3, 3)
-VGG16_WIDTHS = (64, 128, 256, 512, 512)
 
 
 class VggParams(NamedTuple):
