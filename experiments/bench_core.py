@@ -1,4 +1,6 @@
-"""Speed of the DRASiW core: the 441-position response map, forget + mental image, vmap over 32.
+"""Speed of the DRASiW core: the 441-position response map, forget + mental image, vmap over 32, and
+the multi-map kernels (K = 2 memories on one region; R = 3 regions x K = 2 memories) beside the same
+maps computed by separate calls.
 
 Prints one JSON line. Compare across commits on the same machine; the numpy figure is a plain
 vectorised numpy implementation of the same response map, run in the same process.
@@ -70,6 +72,20 @@ def main():
             fv = jax.jit(jax.vmap(lambda M, b, win=win, w=m.weights: ram.response_map(M, b, win, w).counts))
             vms = median_ms(fv, Mb, bb, reps=max(20, args.reps // 4))
             out["vmap32_ms"] = vms
+            # several maps a frame: 2 memories (object, surroundings) x 3 regions (scales)
+            M2, R3 = Mb[:2], bb[:3]
+            w = m.weights
+            one = lambda M, b: ram.response_map(M, b, win, w).counts
+            both = jax.jit(lambda Ms, b: ram.memories_counts(Ms, b, win, w))
+            two = jax.jit(lambda Ms, b: jnp.stack([one(Ms[k], b) for k in range(2)]))
+            grid = jax.jit(lambda Ms, R: ram.regions_counts(Ms, R, win, w))
+            six = jax.jit(lambda Ms, R: jnp.stack([jnp.stack([one(Ms[k], R[r]) for k in range(2)]) for r in range(3)]))
+            assert np.array_equal(np.asarray(both(M2, bb[0])), np.asarray(two(M2, bb[0])))
+            assert np.array_equal(np.asarray(grid(M2, R3)), np.asarray(six(M2, R3)))
+            out["memories2_ms"] = median_ms(both, M2, bb[0], reps=args.reps)
+            out["two_maps_ms"] = median_ms(two, M2, bb[0], reps=args.reps)
+            out["regions3_memories2_ms"] = median_ms(grid, M2, R3, reps=max(20, args.reps // 2))
+            out["six_maps_ms"] = median_ms(six, M2, R3, reps=max(20, args.reps // 2))
     out["speedup"] = out["numpy_response_map_ms"] / out["response_map_ms"]
     out["single_fps"] = 1e3 / out["response_map_ms"]
     out["vmap32_fps"] = 32 * 1e3 / out["vmap32_ms"]

@@ -361,8 +361,9 @@ def response_map(counters, region_bits, window: Window, weights, threshold=0, me
     (independent discriminators, ``window.index`` then holds each position's own mapping);
     ``region_bits``: the binarised search region, shape ``window.region_shape``; ``window``:
     :func:`jwnn.mapping.make_window`; ``weights``: the mapping's place values ``[n]`` (host ints).
-    ``method``: ``"packed"`` (fast, shared memory, R <= 15), ``"gather"`` (the plain index tensor)
-    or ``"auto"``.
+    ``method``: ``"packed"`` (fast, shared memory, R <= 15: the bitset kernel for n <= 8, the packed
+    gather for larger n; see :func:`memories_counts` / :func:`regions_counts` for several maps in
+    one kernel), ``"gather"`` (the plain index tensor, the reference) or ``"auto"``.
     """
     if tuple(region_bits.shape) != tuple(window.region_shape):
         raise ValueError(f"region bits have shape {tuple(region_bits.shape)}; the window expects {window.region_shape}")
