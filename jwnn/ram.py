@@ -161,9 +161,9 @@ def pack_region(region_bits, window: Window):
     ``window.region_shape`` or ``[M, *window.region_shape]``; returns ``[(Hr + 1) * w * B]`` or
     ``[M, (Hr + 1) * w * B]`` words.
 
-    The packing is a float32 matrix product (exact: 0/1 times distinct powers of two below 2**16),
-    which XLA keeps as its own operation: an elementwise packing would be fused into the gather
-    that reads it and recomputed for every word read.
+    The packing is a float32 matrix product per 24 positions (exact: sums of distinct powers of two
+    below 2**24), which XLA keeps as its own operation: an elementwise packing would be fused into
+    the gather that reads it and recomputed for every word read.
     """
     hr, wr = window.region_shape[:2]
     single = region_bits.ndim == len(window.region_shape)

@@ -236,6 +236,19 @@ def test_batched_kernels_under_vmap_equal_item_by_item(n):
     assert np.array_equal(np.asarray(jax.vmap(mc)(pairs, xb[:2])), want)
 
 
+@pytest.mark.parametrize("radius,n", [(12, 8), (15, 5), (13, 10)])
+def test_packed_kernels_at_large_radius_equal_the_gather(radius, n):
+    """2R+1 > 24 positions: the region is packed by two matrix products (both kernels)."""
+    m = make_mapping((5, 6), n, 1, "pad0")
+    win = make_window(m, radius, 1)
+    rng = np.random.default_rng(radius)
+    region = jnp.asarray(rng.integers(0, 2, win.region_shape).astype(np.uint8))
+    M = jnp.asarray(rng.integers(0, 3, (m.num_rams, 2**n)).astype(np.uint8))
+    packed = ram.response_map(M, region, win, m.weights, method="packed").counts
+    plain = ram.response_map(M, region, win, m.weights, method="gather").counts
+    assert np.array_equal(np.asarray(packed), np.asarray(plain))
+
+
 def test_packed_entry_point_errors():
     m = make_mapping((6, 6), 3)
     win = make_window(m, 2)
