@@ -16,6 +16,7 @@ from jwnn.clips import (
     load_video,
     read_boxes,
 )
+from jwnn.errors import FrameError, NeedsBoxError
 
 
 def _write_frames(folder: Path, n=5, size=(32, 24), ext=".png", start=1):
@@ -95,12 +96,17 @@ def test_load_otb_delimiters(tmp_path, delim):
     assert f[3, 4].tolist() == [30, 0, 200]
 
 
-def test_unparseable_rows_are_invalid(tmp_path):
-    rows = ["2,3,10,8", "oops", "NaN,NaN,NaN,NaN", "", "4,3,10", "5,3,10,8"]
-    d = _otb(tmp_path, n=6, rows=rows)
-    c = load_otb(d)
+def test_nan_and_empty_rows_are_invalid_and_bad_rows_are_errors(tmp_path):
+    rows = ["2,3,10,8", "NaN,NaN,NaN,NaN", "", "4,3,inf,8", "4,3,-1,8", "5,3,10,8"]
+    c = load_otb(_otb(tmp_path, n=6, rows=rows))
     assert c.valid.tolist() == [True, False, False, False, False, True]
-    assert np.isnan(c.boxes[1]).all()
+    assert np.isnan(c.boxes[1]).all() and np.isnan(c.boxes[2]).all()
+    for k, (row, what) in enumerate([("oops", r"line 2: 'oops' is not a number"),
+                                     ("4,3,10", r"line 2: 3 numbers; a row is 4"),
+                                     ("hello world", r"line 2: 'hello' is not a number")]):
+        d = _otb(tmp_path / f"bad{k}", n=3, rows=["2,3,10,8", row, "5,3,10,8"])
+        with pytest.raises(ClipError, match=rf"groundtruth_rect\.txt, {what}"):
+            load_otb(d)
 
 
 def test_polygon_rows_become_hulls(tmp_path):
@@ -155,7 +161,7 @@ def test_missing_and_empty(tmp_path):
         load_clip(tmp_path / "empty")
     d = tmp_path / "nogt"
     _write_frames(d, 3)
-    with pytest.raises(ClipError, match="give a first box"):
+    with pytest.raises(NeedsBoxError, match="no ground truth .* and no first box"):
         load_clip(d)
 
 
@@ -217,7 +223,7 @@ def test_video(tmp_path):
     assert len(c2) == n and len(c2.load_all()) == n
     (tmp_path / "v.txt").write_text("\n".join(["2,2,10,10"] * n))
     assert load_clip(path).valid.all()
-    with pytest.raises(ClipError, match="give a first box"):
+    with pytest.raises(NeedsBoxError, match="no ground truth .* and no first box"):
         load_video(path)
 
 
@@ -255,3 +261,108 @@ def test_read_boxes_roundtrip(tmp_path_factory, rows, delims):
     lines = [delims[i % len(delims)].join(repr(float(v)) for v in r) for i, r in enumerate(rows)]
     f.write_text("\n".join(lines) + "\n\n")
     np.testing.assert_array_equal(read_boxes(f), np.array(rows, dtype=np.float64))
+
+
+# ----------------------------------------------------------------------------- property: bad ground truth
+_token = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.sampled_from(["nan", "NaN", "inf", "-inf", "1e400", "-1e400", "0", "-3", "1e308", "hello", "x", "--", "1,2"]),
+)
+_line = st.tuples(st.lists(_token, min_size=0, max_size=9), st.sampled_from([",", "\t", " ", ";", ", "]))
+
+
+def _meaning(fields):
+    """The documented meaning of one line: None (no truth), a [4] row, or 'error'."""
+    fields = [f for g in fields for f in g.replace(";", ",").replace(" ", ",").replace("\t", ",").split(",") if f]
+    if not fields:
+        return None
+    try:
+        vals = [float(f) for f in fields]
+    except ValueError:
+        return "error"
+    if len(vals) == 4:
+        return vals
+    if len(vals) == 8:
+        xs, ys = np.array(vals[0::2]), np.array(vals[1::2])
+        with np.errstate(invalid="ignore"):
+            return [xs.min(), ys.min(), xs.max() - xs.min(), ys.max() - ys.min()]
+    return "error"
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(_line, min_size=0, max_size=8), st.integers(0, 2))
+def test_read_boxes_accepts_with_the_documented_meaning_or_raises_clip_error(tmp_path_factory, lines, blank_tail):
+    f = tmp_path_factory.mktemp("gt") / "g.txt"
+    texts = [sep.join(tokens) for tokens, sep in lines]
+    f.write_text("\n".join(texts) + "\n" * blank_tail)
+    kept = list(texts)
+    while kept and not kept[-1].strip():
+        kept.pop()
+    meanings = [_meaning([t]) for t in kept]
+    try:
+        boxes = read_boxes(f)
+    except ClipError as e:
+        bad = next(i for i, m in enumerate(meanings) if isinstance(m, str))
+        assert f"line {bad + 1}:" in str(e) and str(f) in str(e)
+        return
+    assert not any(isinstance(m, str) for m in meanings)
+    assert boxes.shape == (len(kept), 4) and boxes.dtype == np.float64
+    for row, m in zip(boxes, meanings):
+        np.testing.assert_array_equal(row, np.full(4, np.nan) if m is None else np.array(m, np.float64))
+
+
+@pytest.fixture(scope="module")
+def frames_folder(tmp_path_factory):
+    d = tmp_path_factory.mktemp("frames")
+    _write_frames(d, n=3)
+    return d
+
+
+_coord = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -1.0, 1e300, 5.0, 31.0]))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.tuples(_coord, _coord, _coord, _coord))
+def test_first_box_is_a_clip_or_a_clip_error(frames_folder, box):
+    from jwnn.cli import parse_box
+
+    try:
+        clip = load_frames(frames_folder, box)
+    except ClipError:
+        ok = False
+    else:
+        ok = True
+        assert clip.valid[0] and np.array_equal(clip.first_box, np.array(box, np.float64))
+    x, y, w, h = box
+    with np.errstate(over="ignore"):
+        inside = bool(np.all(np.isfinite(box)) and w > 0 and h > 0 and x < 32 and y < 24 and x + w > 0 and y + h > 0)
+    assert ok == inside  # accepted exactly when finite, not empty and overlapping the 32 x 24 frame
+    assert parse_box(",".join(repr(v) for v in box)) == tuple(float(v) for v in box) or np.isnan(box).any()
+
+
+# ----------------------------------------------------------------------------- damaged frames
+def test_cut_frames_are_detected_and_can_be_skipped(tmp_path):
+    d = _otb(tmp_path, n=6)
+    files = sorted((d / "img").iterdir())
+    data = files[2].read_bytes()
+    files[2].write_bytes(data[: len(data) // 2])  # a PNG cut short
+    files[4].write_bytes(b"")
+    c = load_otb(d)
+    with pytest.raises(FrameError, match=r"frame 2: unreadable frame: .*0003\.png \(truncated PNG") as e:
+        c.frame(2)
+    assert e.value.frame == 2
+    with pytest.raises(FrameError, match="0 bytes"):
+        c.frame(4)
+    with pytest.raises(FrameError, match="frame 2"):
+        c.check()  # the first bad frame
+    c.skip_bad_frames = True
+    assert np.array_equal(c.frame(2), c.frame(1)) and np.array_equal(c.frame(4), c.frame(3))
+    assert list(c.skipped_frames) == [2, 4] and "truncated PNG" in c.skipped_frames[2]
+    assert c.subclip(0, 5).skip_bad_frames
+    jpg = tmp_path / "f.jpg"
+    cv2.imwrite(str(jpg), np.zeros((8, 8, 3), np.uint8))
+    whole = jpg.read_bytes()
+    from jwnn.clips.clip import image_damage
+
+    assert image_damage(whole) is None and image_damage(whole + b"\0\0") is None
+    assert "truncated JPEG" in image_damage(whole[:-2])

@@ -85,7 +85,7 @@ def gregor_bits(region, geom: Geometry, alpha: float, beta: float, bins: tuple[i
     return keep[idx].astype(jnp.uint8)[..., None]
 
 
-def _check_bins(bins) -> tuple[int, int, int]:
+def check_bins(bins) -> tuple[int, int, int]:
     try:
         b = tuple(int(v) for v in bins)
         ok = len(b) == 3 and all(int(v) == v for v in bins)
@@ -108,7 +108,7 @@ def gregor(alpha: float = 0.5, beta: float = 0.8, bins=(16, 4, 4)) -> Filter:
     """
     alpha = check_fraction("alpha", alpha, "gregor")
     beta = check_fraction("beta", beta, "gregor")
-    bins = _check_bins(bins)
+    bins = check_bins(bins)
 
     def init(region, geom):
         prepare(region, geom, "gregor")

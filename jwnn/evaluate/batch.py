@@ -46,6 +46,7 @@ from tqdm.auto import tqdm
 
 from jwnn.clips import Clip
 from jwnn.track import TrackerConfig, build
+from jwnn.track import mask as track_mask
 
 AXIS = "clips"
 
@@ -74,6 +75,7 @@ class BatchClipResult(NamedTuple):
     mi_centres: np.ndarray  # [T, 2]
     seconds: float  # this clip's share of the group's step time (compilation excluded)
     group: Group
+    cells: np.ndarray | None = None  # [T, h, w] bool object masks in retina cells (jwnn.track.mask)
 
 
 def natural_retina(config: TrackerConfig, clip: Clip) -> tuple:
@@ -156,16 +158,17 @@ def _compiled(group: Group, mesh: Mesh):
 def _make_compiled(group: Group, mesh: Mesh):
     trk = build(group.config, group.retina)
     sh = NamedSharding(mesh, PartitionSpec(AXIS))
+    cells = lambda o: o.mask  # [h, w] the step's object mask in retina cells
 
     def init1(frame, box, hw):
         state = trk.init(frame, box, hw)
         o = trk.output(state)
-        return state, o.box, o.mi_centre
+        return state, o.box, o.mi_centre, cells(o)
 
     def step1(state, frame, m):
         new, o = trk.step(state, frame)
         kept = jax.tree_util.tree_map(lambda a, b: jnp.where(m, a, b), new, state)
-        return kept, o.box, o.mi_centre
+        return kept, o.box, o.mi_centre, cells(o)
 
     def select1(m, a, b):
         return jax.tree_util.tree_map(lambda x, y: jnp.where(m, x, y), a, b)
@@ -277,7 +280,8 @@ def run_groups(
             continue
         H = max(clips[ci].frame_shape[0] for ci in g.clips)
         W = max(clips[ci].frame_shape[1] for ci in g.clips)
-        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan)) for ci in g.clips}
+        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan),
+                    np.zeros((lengths[ci], *g.retina), bool)) for ci in g.clips}
         live.append(dict(g=g, comp=comp, lanes=_Lanes(order, L, lengths), H=H, W=W, out=out,
                          share={ci: 0.0 for ci in g.clips}, state=None, stepped=False, reported=set()))
     if not live:
@@ -353,10 +357,11 @@ def run_groups(
                 try:
                     box = np.zeros((n, 4))
                     mi = np.zeros((n, 2))
+                    cm = np.zeros((n, *g.retina), bool)
                     if run.any():
                         t0 = time.perf_counter()
-                        state, b, m = vstep(L["state"], batch, run)
-                        b, m = np.asarray(b), np.asarray(m)
+                        state, b, m, c = vstep(L["state"], batch, run)
+                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
                         dt = time.perf_counter() - t0
                         if not L["stepped"]:  # compiled on this call: time a second (pure) call
                             L["stepped"] = True
@@ -368,7 +373,7 @@ def run_groups(
                         g.frames += int(run.sum())
                         for k in np.flatnonzero(run):
                             L["share"][lane[k][0]] += dt / run.sum()
-                        box[run], mi[run] = b[run], m[run]
+                        box[run], mi[run], cm[run] = b[run], m[run], c[run]
                         L["state"] = state
                     if new.any():
                         t0 = time.perf_counter()
@@ -376,10 +381,10 @@ def run_groups(
                                        for (ci, _), ok in zip(lane, new)]).astype(np.float32)
                         hw = np.array([clips[ci].frame_shape if ok else (L["H"], L["W"])
                                        for (ci, _), ok in zip(lane, new)], np.float32)
-                        s0, b, m = vinit(batch, b0, hw)
+                        s0, b, m, c = vinit(batch, b0, hw)
                         L["state"] = s0 if L["state"] is None else vselect(new, s0, L["state"])
-                        b, m = np.asarray(b), np.asarray(m)
-                        box[new], mi[new] = b[new], m[new]
+                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
+                        box[new], mi[new], cm[new] = b[new], m[new], c[new]
                         g.init_seconds += time.perf_counter() - t0
                 except Exception as e:  # noqa: BLE001 - the group fails, the others go on
                     g.error = f"{type(e).__name__}: {e}"
@@ -393,8 +398,10 @@ def run_groups(
                     ci, t = lane[k]
                     L["out"][ci][0][t] = box[k]
                     L["out"][ci][1][t] = mi[k]
+                    L["out"][ci][2][t] = cm[k]
                     if t == lengths[ci] - 1:
-                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g)
+                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g,
+                                            L["out"][ci][2])
                         results[(g.name, clips[ci].name)] = r
                         on_done and on_done(g, ci, r)
     finally:
@@ -416,11 +423,19 @@ def run_batch(clips: Sequence[Clip], config: TrackerConfig | None = None, *, nam
 
 
 # ----------------------------------------------------------------------------- with result files
+def group_hash(group: Group) -> str:
+    """The runner's :func:`~jwnn.evaluate.runner.settings_hash` of a group's results."""
+    from jwnn.evaluate.runner import settings_hash
+
+    return settings_hash(group.name, group.config, group.config.seed, group.grid)
+
+
 def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray, dict]:
     """The runner's JSON record for a batched clip (metrics, timing, settings, batch layout)."""
     from jwnn.evaluate.runner import SR_RADIUS, clip_metrics
 
-    m = clip_metrics(r.boxes, clip, r.mi_centres)
+    masks = None if r.cells is None else track_mask.for_clip(r.cells, r.boxes, clip)
+    m = clip_metrics(r.boxes, clip, r.mi_centres, masks)
     per_frame = m.pop("per_frame")
     T = len(clip)
     fps = (T - 1) / r.seconds if T > 1 and r.seconds > 0 else float("nan")
@@ -429,7 +444,7 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
     rec = {"mode": "batch", "sr_radius": SR_RADIUS, "metrics": m,
            "timing": {"fps": fps, "track_seconds": r.seconds,
                       "group_compile_seconds": group.compile_seconds},
-           "per_frame": per_frame, "settings": group.config.to_dict(),
+           "per_frame": per_frame, "settings": group.config.to_dict(), "settings_hash": group_hash(group),
            "batch": {"grid": group.grid, "retina": list(group.retina), "cell": list(cell),
                      "natural_retina": list(natural_retina(group.config, clip)),
                      "lanes": group.lanes, "devices": jax.local_device_count(),
@@ -438,18 +453,26 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
 
 
 def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resume: bool = True,
-                    devices=None, lanes: int | None = None, progress: bool = True) -> dict[str, dict[str, dict]]:
+                    force: bool = False, devices=None, lanes: int | None = None, progress: bool = True,
+                    on_record=None) -> dict[str, dict[str, dict]]:
     """:func:`run_groups` writing each clip's result files as it finishes (runner layout), resuming
-    (complete clips are dropped from the groups first) and recording failures."""
+    (clips complete with the same settings are dropped from the groups first; results made with
+    other settings refuse the run unless ``force``, :func:`~jwnn.evaluate.runner.check_resume``),
+    recording failures and calling ``on_record(record)`` for each record written."""
     from jwnn.evaluate import runner
 
     records: dict[str, dict[str, dict]] = {}
+    note = on_record or (lambda rec: None)
+    if resume:
+        for g in groups:
+            runner.check_resume(out, g.name, [clips[ci] for ci in g.clips], group_hash(g), force)
     todo = []
     for g in groups:
         keep = []
+        h = group_hash(g)
         for ci in g.clips:
             c = clips[ci]
-            if resume and runner.is_complete(out, g.name, c.name, len(c)):
+            if resume and runner.is_complete(out, g.name, c.name, len(c), h):
                 records.setdefault(g.name, {})[c.name] = runner.read_record(out, g.name, c.name)
             else:
                 keep.append(ci)
@@ -459,17 +482,21 @@ def evaluate_groups(out, clips: Sequence[Clip], groups: Sequence[Group], *, resu
     def done(g, ci, r):
         boxes, rec = record_for(g, clips[ci], r)
         records.setdefault(g.name, {})[clips[ci].name] = runner.write_result(out, g.name, clips[ci], boxes, rec)
+        note(records[g.name][clips[ci].name])
 
     def failed(g, ci, e):
-        records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e)
+        records.setdefault(g.name, {})[clips[ci].name] = runner.write_failure(out, g.name, clips[ci].name, e,
+                                                                              group_hash(g))
+        note(records[g.name][clips[ci].name])
 
     run_groups(clips, todo, devices=devices, lanes=lanes, progress=progress, on_done=done, on_fail=failed)
     return records
 
 
 def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *, name: str = "drasiw",
-                   grid="exact", resume: bool = True, devices=None, lanes: int | None = None,
-                   progress: bool = True, distributed: bool = False) -> dict[str, dict[str, dict]]:
+                   grid="exact", resume: bool = True, force: bool = False, devices=None,
+                   lanes: int | None = None, progress: bool = True, distributed: bool = False,
+                   on_record=None) -> dict[str, dict[str, dict]]:
     """Batched DRASiW evaluation of ``clips`` (Clip objects or paths) into ``out``.
 
     ``distributed=True``: this process takes only its :func:`process_share` of the clips (call
@@ -484,7 +511,7 @@ def evaluate_batch(out, clips: Sequence, config: TrackerConfig | None = None, *,
     loaded = runner.load_clips(clips, lambda cn, e: records[name].__setitem__(
         cn, runner.write_failure(out, name, cn, e)))
     groups = plan_groups(loaded, config, name=name, grid=grid)
-    for k, v in evaluate_groups(out, loaded, groups, resume=resume, devices=devices, lanes=lanes,
-                                progress=progress).items():
+    for k, v in evaluate_groups(out, loaded, groups, resume=resume, force=force, devices=devices, lanes=lanes,
+                                progress=progress, on_record=on_record).items():
         records.setdefault(k, {}).update(v)
     return records

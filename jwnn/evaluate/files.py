@@ -1,9 +1,7 @@
-"""Writing result files: atomic writes and JSON-safe values (shared by the runner, reports and sweeps)."""
+"""JSON-safe values for result records (shared by the runner, reports and sweeps)."""
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -27,12 +25,3 @@ def jsonable(obj):
     if isinstance(obj, np.integer):
         return int(obj)
     return obj
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename (readers never see half a file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
