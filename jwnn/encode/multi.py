@@ -38,7 +38,7 @@ import jax
 from jwnn.encode.base import Filter, Geometry, check_fraction, check_positive, focus_box, grey, prepare
 from jwnn.encode.codes import thermometer
 from jwnn.encode.graycolour import gray_colour_bits, planes_for
-from jwnn.encode.gregor import _check_bins, hsv_bins, rgb_to_hsv
+from jwnn.encode.gregor import check_bins, hsv_bins, rgb_to_hsv
 
 CODES = ("colour", "opponent", "census", "gradient", "likelihood")
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, -1), (-1, 0), (-1, -1), (-1, 1))  # (dy, dx)
@@ -147,7 +147,7 @@ def multi(
     gradient_threshold = check_positive("gradient_threshold", gradient_threshold, "multi", allow_zero=True)
     alpha = check_fraction("alpha", alpha, "multi")
     rate = check_fraction("likelihood_rate", likelihood_rate, "multi")
-    bins = _check_bins(bins)
+    bins = check_bins(bins)
     stateful = "likelihood" in codes
     planes = {
         "colour": 3 * planes_for(levels),

@@ -24,7 +24,8 @@ import numpy as np
 
 from jwnn import metrics
 from jwnn import atomic
-from jwnn.evaluate.runner import RESULTS, _clean
+from jwnn.evaluate.files import jsonable as _clean
+from jwnn.evaluate.runner import RESULTS
 
 KEYS = ("sr", "precision20", "auc", "te", "fps")
 EXTRA = ("ce", "te_until_failure", "frames")

@@ -19,6 +19,7 @@ import numpy as np
 
 from jwnn import atomic
 from jwnn.evaluate import batch, runner
+from jwnn.evaluate.files import jsonable
 from jwnn.track import TrackerConfig
 
 CRITERIA = ("auc", "precision20", "sr")
@@ -140,7 +141,7 @@ def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, 
     res = best(records, criterion)
     res["settings"] = {n: cfg.to_dict() for n, cfg in named}
     res["grid"] = grid
-    atomic.write_text(Path(out) / "sweep.json", json.dumps(runner._clean(res), indent=1))
+    atomic.write_text(Path(out) / "sweep.json", json.dumps(jsonable(res), indent=1))
     atomic.write_text(Path(out) / "sweep.md", sweep_markdown(res))
     return res
 
