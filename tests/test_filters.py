@@ -98,7 +98,7 @@ def run_filter(f: Filter, region, geom=GEOM):
 
 
 def test_registry_names_and_make_filter():
-    assert set(FILTERS) == {"gregor", "otsu", "kalman", "kirsch", "graycolour", "grabcut"}
+    assert set(FILTERS) == {"gregor", "otsu", "kalman", "kirsch", "graycolour", "grabcut", "multi"}
     for name in FILTERS:
         f = make_filter(name)
         assert isinstance(f, Filter) and f.name == name
