@@ -104,7 +104,9 @@ def write_video(path: Path, frames, fps: float = 20.0) -> Path:
                 str(tmp), (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", quality=None,
                 macro_block_size=1, ffmpeg_log_level="error",
                 output_params=["-crf", "23", "-preset", "fast", "-movflags", "+faststart"])
-            out.send(None)
+            with warnings.catch_warnings():  # ffmpeg is a child process that runs no Python: no fork hazard
+                warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+                out.send(None)  # starts ffmpeg
             try:
                 out.send(first)
                 for f in frames:
