@@ -41,7 +41,7 @@ def variants(thresholds):
     """``(name, threshold, clean, mode)`` of the DRASiW mask variants scored: the step's own mask
     (threshold None: ``StepOutput.mask``; the default two-class tracker's cells whose RAMs vote for the
     object), the support above other thresholds, and the retina-and-mental-image rule."""
-    out = [("drasiw step mask (support > 0)", None, "majority", "nearest")]
+    out = [("drasiw step mask (StepOutput.mask)", None, "majority", "nearest")]
     out += [(f"drasiw support > {t:g}", ("support", t), "majority", "nearest") for t in (0.25, 0.5, 1.0)]
     out += [(f"drasiw retina & MI > {t:g}", t, "majority", "nearest") for t in thresholds]
     out += [("drasiw mask t=-1 (retina only)", -1.0, "majority", "nearest")]
@@ -88,7 +88,7 @@ def time_mask(res, clip, config: TrackerConfig, reps: int = 100, rounds: int = 5
             "upsample_s": up_s}
 
 
-STEP_MASK = "drasiw step mask (support > 0)"
+STEP_MASK = "drasiw step mask (StepOutput.mask)"
 REFINED = "step mask + grabcut"
 
 
