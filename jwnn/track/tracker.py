@@ -390,7 +390,8 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
             else:  # probes of several strides: slice each probe's own window, keep the chosen one
                 win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
             trained = policy(state.counters, ram.addresses(win, mapping), config.cap, strength)
-            counters = trained if config.learn_threshold <= 0 else jnp.where(learned, trained, state.counters)
+            gated = config.learn_threshold > 0 or config.recover  # otherwise every frame learns (the papers')
+            counters = jnp.where(learned, trained, state.counters) if gated else trained
         if win is None:
             win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
         velocity = state.velocity
