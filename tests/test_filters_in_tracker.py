@@ -40,6 +40,8 @@ def square_clip(H=48, W=64, size=12, seed=0):
 def test_tracker_runs_and_follows_with_every_filter(name):
     clip = square_clip()
     cfg = TrackerConfig.paper(**SMALL, filter=name)
+    trk, _ = start(cfg, clip.frame(0), clip.first_box)
+    before = trk.step._cache_size()  # the built tracker is cached: other tests' clips (other frame sizes) may share it
     res = track(clip, cfg, progress=False)
     o = res.outputs
     assert o.box.shape == (T, 4) and np.all(np.isfinite(o.box)) and np.all(np.isfinite(o.mi_centre))
@@ -50,9 +52,8 @@ def test_tracker_runs_and_follows_with_every_filter(name):
     assert m["te"] <= 4.0, m
     assert np.all(o.retina[1:].sum(axis=(1, 2)) > 0)  # the chosen window is never blank
     # the step is compiled once for the whole clip; GrabCut says it is not jittable (host code)
-    trk, _ = start(cfg, clip.frame(0), clip.first_box)
     assert trk.jittable == (name != "grabcut")
-    assert trk.step._cache_size() == 1
+    assert trk.step._cache_size() <= before + 1
 
 
 def test_filter_settings_reach_the_tracker():
