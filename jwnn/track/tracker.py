@@ -261,6 +261,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         best = score.max().astype(jnp.float32) / num
         plain_xy, robust_xy = to_xy(c_plain), to_xy(c_rob)
         retina_plane = mental.as_plane(retina_bits.astype(jnp.float32))
+        mi_norm = mental.normalise(mi)
         support = mental.support_image(votes, mapping)  # [h, w]
         if two_class:  # the cells whose RAMs vote for the object, and / or whose colour is the target's
             on = support > config.mask_threshold
@@ -269,7 +270,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
                 colour = 2 * retina_bits[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # posterior > 0.5
                 on = colour if config.mask_source == "colour" else on & colour
         else:  # the retina bits on where the learned shape is (the papers' filters are foreground masks)
-            on = (retina_plane > 0) & (mental.normalise(mi) > config.mask_threshold)
+            on = (retina_plane > 0) & (mi_norm > config.mask_threshold)
         mask = cell_mask_of(on)
         if config.box_refit > 0:  # the reported box moves towards the extent of the object mask
             box = _refit(box, mask, cell, config.box_refit)
@@ -281,7 +282,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
             response=best,
             confidence=confidence,
             response_map=score.astype(jnp.float32) / num,
-            mental=mental.normalise(mi),
+            mental=mi_norm,
             retina=retina_plane,
             shift=shift,
             scale=factor,
@@ -333,8 +334,7 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
                         jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32),
                         jnp.zeros((num,), jnp.float32))
 
-    def follow(state, frame):
-        table = score_table(state.counters)
+    def follow(state, frame, table):
         start = state.pos + state.velocity
         looks = []
         for p in probes:  # static: one score map per probe, every one a compiled gather
@@ -377,23 +377,20 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         learned = confidence >= config.learn_threshold
         if config.recover:  # a lost target is not learned
             learned = learned & (confidence >= config.lost_threshold)
+        if len(set(p.stride for p in probes)) == 1:  # the chosen window's bits [h, w(, B)]
+            win = centre_window(pick(3), dy, dx, s)
+        else:  # probes of several strides: slice each probe's own window, keep the chosen one
+            win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
         if two_class:
             addr = looks[0][6] if len(probes) == 1 else jnp.stack([lk[6] for lk in looks])[k]  # [N, side, side]
             obj = addr[:, by, bx]  # [N] the chosen window's addresses
             trained = memory.update(state.counters, obj[None], surroundings(addr, by, bx, score),
                                     config.rate, config.surround_rate)
             counters = jax.tree.map(lambda a, b: jnp.where(learned, a, b), trained, state.counters)
-            win = centre_window(pick(3), dy, dx, s) if len(set(p.stride for p in probes)) == 1 else None
         else:
-            if len(set(p.stride for p in probes)) == 1:
-                win = centre_window(pick(3), dy, dx, s)
-            else:  # probes of several strides: slice each probe's own window, keep the chosen one
-                win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
             trained = policy(state.counters, ram.addresses(win, mapping), config.cap, strength)
             gated = config.learn_threshold > 0 or config.recover  # otherwise every frame learns (the papers')
             counters = jnp.where(learned, trained, state.counters) if gated else trained
-        if win is None:
-            win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
         velocity = state.velocity
         if config.velocity > 0:
             velocity = config.velocity * (pos - state.pos) + (1.0 - config.velocity) * state.velocity
@@ -410,11 +407,10 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         votes = window_votes(state.counters, table, win)
         return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
 
-    def scan(state, frame, usual_best):
+    def scan(state, frame, usual_best, table):
         """A lost target: ``scan_tiles`` more regions of the frame in turn, besides the usual search
         (whose best score is ``usual_best``). Returns ``found`` (a tile window scores ``reacquire``
         times the reference and beats the usual search) and what re-acquiring there needs."""
-        table = score_table(state.counters)
         c = config.scan_stride
         cell = state.size / grid
         spacing = (2 * R * c + 1) * cell  # [2] px covered by one tile's window positions
@@ -442,27 +438,28 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         win = jnp.stack([centre_window(lk[1], dy, dx, c) for lk in looks])[k]
         return found, jump, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, best
 
-    def not_lost(state, frame, usual_best):
+    def not_lost(state, frame, usual_best, table):
         """What :func:`scan` returns, for a frame that does not scan (nothing found)."""
         score = jnp.zeros((side, side), jnp.float32)
         return (jnp.zeros((), bool), state.pos, score, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
                 jnp.zeros((), jnp.float32))
 
     def step(state, frame):
-        tracked, out = follow(state, frame)
+        table = score_table(state.counters)  # [N, 2**n] (two-class; None for the single memory), once a step
+        tracked, out = follow(state, frame, table)
         if not config.recover:
             return tracked, out
         tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
         # the tiles only while lost; the branches exchange small arrays only (a cond over the whole
         # state and output cost a millisecond a frame); under vmap both run and one is selected
         found, jump, score, shift, win, best = jax.lax.cond(state.lost, scan, not_lost, state, frame,
-                                                            out.response * num)
+                                                            out.response * num, table)
         jumped = tracked._replace(pos=jump, velocity=jnp.zeros(2, jnp.float32), lost=jnp.zeros((), bool),
                                   lost_frames=jnp.zeros((), jnp.int32), size=state.size)
         new = jax.tree.map(lambda x, y: jnp.where(found, x, y), jumped, tracked)
         at_jump = lambda: describe(jumped, score, shift, win, jnp.ones(2, jnp.float32), jnp.zeros((), bool),
                                    best / jnp.maximum(state.reference, 1e-6),
-                                   window_votes(state.counters, score_table(state.counters), win))
+                                   window_votes(state.counters, table, win))
         out = jax.lax.cond(found, at_jump, lambda: out)
         return new, out
 
