@@ -35,8 +35,14 @@ def code_version() -> str:
         return "unknown"
 
 
+# settings added after results were cached, with their "off" value: a config that holds the off
+# value keys as it did before the setting existed, so its cached results stay valid
+LATER_SETTINGS = {"box_fit": 0.0}
+
+
 def config_key(cfg: TrackerConfig) -> str:
-    return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True, default=str).encode()).hexdigest()[:12]
+    d = {k: v for k, v in cfg.to_dict().items() if not (k in LATER_SETTINGS and v == LATER_SETTINGS[k])}
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
 def _summary(res, clip) -> dict:

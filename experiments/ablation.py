@@ -45,6 +45,8 @@ def levers(default: TrackerConfig) -> dict[str, tuple[str, TrackerConfig]]:
         rows["- motion prior"] = ("velocity=0", d.replace(velocity=0.0))
     if d.coarse:
         rows["- coarse probe"] = ("coarse=0", d.replace(coarse=0))
+    if d.box_fit > 0:
+        rows["- box fit"] = ("box_fit=0 (the size follows the scale probes alone)", d.replace(box_fit=0.0))
     if d.box_refit > 0:
         rows["- box refit"] = ("box_refit=0", d.replace(box_refit=0.0))
     rows["paper"] = ("every lever (TrackerConfig.paper())", TrackerConfig.paper())

@@ -346,3 +346,35 @@ def ref_upsample(cells, box, H: int, W: int, mode: str) -> np.ndarray:
                         val += wu * wv * a[clamp(u0 + du, h), clamp(v0 + dv, w)]
                 out[i, j] = val > 0.5
     return out
+
+
+def ref_colour_extent(on, start, shape, margin: int, floor: float, pad: float):
+    """Loop reference of tracker.colour_extent: (rows, cols) spanned + pad, and the on-share
+    inside the window minus the share in the band of ``margin`` cells around it (clamped)."""
+    on = np.asarray(on, bool)
+    hr, wr = on.shape
+    h, w = shape
+    ph, pw = min(h + 2 * margin, hr), min(w + 2 * margin, wr)
+    y0 = min(max(start[0] - margin, 0), hr - ph)
+    x0 = min(max(start[1] - margin, 0), wr - pw)
+    rows = [sum(on[y0 + i, x0 + j] for j in range(pw)) for i in range(ph)]
+    cols = [sum(on[y0 + i, x0 + j] for i in range(ph)) for j in range(pw)]
+
+    def span(profile):
+        top = max(max(profile), 1)
+        kept = [i for i, v in enumerate(profile) if v >= floor * top]
+        return float(kept[-1] - kept[0] + 1 + pad) if kept else 0.0
+
+    n_in = on_in = n_out = on_out = 0
+    for i in range(ph):
+        for j in range(pw):
+            y, x = y0 + i, x0 + j
+            inside = start[0] <= y < start[0] + h and start[1] <= x < start[1] + w
+            if inside:
+                n_in += 1
+                on_in += on[y, x]
+            else:
+                n_out += 1
+                on_out += on[y, x]
+    contrast = on_in / max(n_in, 1) - on_out / max(n_out, 1)
+    return np.array([span(rows), span(cols)], np.float32), contrast

@@ -14,8 +14,8 @@ from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 from jwnn.encode.multi import census_bits, colour_model, gradient_bits, likelihood_bits, opponent
 from jwnn.mapping import make_mapping, make_window
 from jwnn.track import TrackerConfig, memory
-from jwnn.track.tracker import probes_for, sample_region
-from reference import (ref_address_map, ref_census, ref_frequencies, ref_gradient, ref_score_table,
+from jwnn.track.tracker import FIT_FLOOR, FIT_PAD, colour_extent, probes_for, sample_region
+from reference import (ref_colour_extent, ref_address_map, ref_census, ref_frequencies, ref_gradient, ref_score_table,
                        ref_table_map)
 
 SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: keep the suite short
@@ -223,3 +223,32 @@ def test_probes_of_a_config():
 def test_lever_config_errors(kwargs, msg):
     with pytest.raises((ValueError, TypeError), match=msg):
         TrackerConfig(**kwargs)
+
+
+@settings(**SETTINGS)
+@given(h=st.integers(2, 6), w=st.integers(2, 6), margin=st.integers(1, 3), extra=st.integers(0, 3),
+       dy=st.integers(-3, 3), dx=st.integers(-3, 3), p=st.floats(0.0, 1.0), seed=st.integers(0, 10_000))
+def test_colour_extent_matches_numpy(h, w, margin, extra, dy, dx, p, seed):
+    hr, wr = h + 2 * extra, w + 2 * extra  # a search region of R = extra around the window
+    on = np.random.default_rng(seed).random((hr, wr)) < p
+    start = (int(np.clip(extra + dy, 0, hr - h)), int(np.clip(extra + dx, 0, wr - w)))
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray(start), (h, w), margin)
+    ref_e, ref_c = ref_colour_extent(on, start, (h, w), margin, FIT_FLOOR, FIT_PAD)
+    assert np.allclose(np.asarray(extent), ref_e) and np.isclose(float(contrast), ref_c, atol=1e-6)
+
+
+def test_colour_extent_of_a_blob_larger_than_the_window():
+    on = np.zeros((20, 20), bool)
+    on[4:16, 6:14] = True  # 12 x 8 cells of object around a 6 x 6 window at (7, 7)
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4)
+    assert np.allclose(np.asarray(extent), [12 + FIT_PAD, 8 + FIT_PAD]) and float(contrast) > 0.5
+    on[:, :] = False
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4)
+    assert np.allclose(np.asarray(extent), 0) and float(contrast) == 0.0
+
+
+def test_box_fit_needs_the_likelihood_code():
+    from jwnn.track import build
+
+    with pytest.raises(ValueError, match="likelihood"):
+        build(TrackerConfig(box_fit=0.3, filter_params=(("codes", ("colour", "census")),)), (8, 8))

@@ -72,6 +72,10 @@ class TrackerConfig:
         against 0.366 for the support on four DAVIS clips, experiments/segmentation.py), or ``both``.
     box_refit: the reported box moves this share of the way from the tracking window to the
         bounding box of the object mask [0: the window itself]; the tracking window is not changed.
+    box_fit: the box size (per axis, so the aspect can change) moves this share of the way to the
+        extent of the object-coloured cells (colour posterior > 0.5) around the chosen window, from
+        their moments (:func:`jwnn.track.tracker.colour_extent`), at most a factor 1.1 a frame
+        [0: the size follows the scale probes alone]. Needs the ``likelihood`` code.
     subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
     learn_threshold: the memory learns only while the best score is at least this share of its
         running reference [0: always].
@@ -113,6 +117,7 @@ class TrackerConfig:
     mask_threshold: float = 0.0
     mask_source: str = "colour"
     box_refit: float = 0.0
+    box_fit: float = 0.3
     recover: bool = True
     lost_threshold: float = 0.3
     reacquire: float = 0.6
@@ -165,7 +170,7 @@ class TrackerConfig:
         for name, lo, hi in (("rate", 0.0, 1.0), ("surround_rate", 0.0, 1.0), ("scale_rate", 0.0, 1.0),
                              ("velocity", 0.0, 1.0), ("scale_penalty", 0.0, 1.0), ("learn_threshold", 0.0, 1.0),
                              ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0),
-                             ("box_refit", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
+                             ("box_refit", 0.0, 1.0), ("box_fit", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi):
                 raise ValueError(f"TrackerConfig.{name} must be a number in [{lo}, {hi}]; got {v!r}")
@@ -233,6 +238,6 @@ class TrackerConfig:
 PAPER = dict(n=8, radius=10, stride=1, max_cells=70, cap=8, init_repeats=8, threshold=0, filter="gregor",
              filter_params=(), policy="forget", centre="plain", ties="first", samples=2, seed=0,
              completion="wrap", counter_dtype="uint8", memory="single", distractors=0, vote="hit",
-             scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False, box_refit=0.0,
+             scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False, box_refit=0.0, box_fit=0.0,
              mask_threshold=0.0)
 PRESETS = ("default", "paper")

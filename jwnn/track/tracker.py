@@ -49,6 +49,12 @@ from jwnn.track.config import TrackerConfig
 from jwnn.track.policies import POLICIES, imprint
 
 
+FIT_STEP = 1.1  # box_fit: the most the size follows the colour extent in one frame (a factor per axis)
+FIT_FLOOR = 0.35  # box_fit: rows / columns with at least this share of the fullest one's object cells count
+FIT_PAD = 0.5  # box_fit: cells added to the spanned rows / columns (the kept edge rows are partly object)
+FIT_CONTRAST = 0.5  # box_fit: the size follows the colour only while the window is this much more
+# object-coloured than the band around it (on the real clips it rarely is; on the dough clip it is)
+
 class TrackerState(NamedTuple):
     counters: Any  # [N, 2**n] the shared memory of the 441 discriminators (memory="single"), or a
     #                jwnn.track.memory.TwoClass of two float32 [N, 2**n] memories (memory="two_class")
@@ -188,6 +194,40 @@ def _refit(box, mask, cell, weight: float):
     return jnp.where(ok, (1.0 - weight) * box + weight * fit.astype(jnp.float32), box)
 
 
+def colour_extent(on, start, shape, margin: int, floor: float = FIT_FLOOR):
+    """Extent of the object-coloured cells around a window, from their row and column profiles.
+
+    ``on [Hr, Wr]`` marks the cells of the search region whose colour posterior is above 0.5; the
+    window's top-left cell is ``start (y, x)`` and its size ``shape (h, w)`` cells. The cells of the
+    window and of a band of ``margin`` cells around it (clamped to the region) are counted per row
+    and per column; the object spans the rows (columns) whose count is at least ``floor`` of the
+    largest one, so a few stray cells do not stretch it. Returns ``(extent [2], share)``: the
+    (rows, columns) spanned, and the contrast: the share of on cells inside the window minus
+    the share in the band around it.
+    """
+    h, w = shape
+    hr, wr = on.shape
+    ph, pw = min(h + 2 * margin, hr), min(w + 2 * margin, wr)
+    y0 = jnp.clip(start[0] - margin, 0, hr - ph)
+    x0 = jnp.clip(start[1] - margin, 0, wr - pw)
+    patch = jax.lax.dynamic_slice(on, (y0, x0), (ph, pw)).astype(jnp.float32)
+
+    def span(profile):
+        keep = profile >= floor * jnp.maximum(profile.max(), 1.0)
+        first = jnp.argmax(keep)
+        last = keep.shape[0] - 1 - jnp.argmax(keep[::-1])
+        return jnp.where(keep.any(), last - first + 1 + FIT_PAD, 0).astype(jnp.float32)
+
+    iy = jnp.arange(ph) - (start[0] - y0)
+    ix = jnp.arange(pw) - (start[1] - x0)
+    inside = ((iy >= 0) & (iy < h))[:, None] & ((ix >= 0) & (ix < w))[None, :]
+    n_in = inside.sum().astype(jnp.float32)
+    on_in = (patch * inside).sum()
+    share_in = on_in / jnp.maximum(n_in, 1.0)
+    share_out = (patch.sum() - on_in) / jnp.maximum(float(ph * pw) - n_in, 1.0)
+    return jnp.stack([span(patch.sum(1)), span(patch.sum(0))]), share_in - share_out
+
+
 def _weighted(score, weight: float):
     """A probe's score map with its weight (a penalty < 1 makes it lose ties and near-ties)."""
     if weight == 1.0:
@@ -220,6 +260,9 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
     factors = jnp.asarray([p.factor for p in probes], jnp.float32)  # [K, 2]
     strides = jnp.asarray([p.stride for p in probes], jnp.float32)  # [K]
     ring_d = max(1, int(round(config.surround * R)))
+    if config.box_fit > 0 and colour_planes is None:
+        raise ValueError("TrackerConfig.box_fit needs the colour likelihood code (filter 'multi' with 'likelihood')")
+    fit_margin = max(1, min(R * s, int(round(0.25 * min(h, w)))))
     grid = jnp.array([h, w], jnp.float32)
     yy, xx = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
 
@@ -368,7 +411,17 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         if len(probes) > 1:
             size = state.size * (1.0 + config.scale_rate * (factor - 1.0))
             size = jnp.clip(size, 4.0, state.frame_hw)
-        new_pos = pos_k + move + (size_k - size) / 2 if len(probes) > 1 else pos_k + move
+        if config.box_fit > 0:  # the size moves towards the extent of the object-coloured cells
+            a, b = colour_planes
+            bits_k = pick(3)
+            on = 2 * bits_k[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # [Hr, Wr] posterior > 0.5
+            at = jnp.stack([(dy + R) * s, (dx + R) * s])
+            extent, contrast = colour_extent(on, at, (h, w), fit_margin)
+            fit = extent * cell_k * size / size_k  # the extent in the new size's units
+            fit = jnp.clip(fit, size / FIT_STEP, size * FIT_STEP)
+            size = jnp.where(contrast >= FIT_CONTRAST, size + config.box_fit * (fit - size), size)
+            size = jnp.clip(size, 4.0, state.frame_hw)
+        new_pos = pos_k + move + (size_k - size) / 2 if len(probes) > 1 or config.box_fit > 0 else pos_k + move
         limit = jnp.maximum(state.frame_hw - size, 0.0)
         pos = jnp.clip(new_pos, 0.0, limit)
         best = score.reshape(-1)[by * side + bx].astype(jnp.float32)
