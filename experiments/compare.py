@@ -89,7 +89,7 @@ def main():
     lines = ["| tracker | precision@20 | AUC | SR | TE (px) | fps | clips |", "|---|---|---|---|---|---|---|"]
     for t, rows in rep.items():
         o = rows["_overall"]
-        lines.append(f"| {t} | " + " | ".join(report._fmt(o[k], k) for k in keys) + f" | {o['clips']} |")
+        lines.append(f"| {t} | " + " | ".join(report.format_metric(o[k], k) for k in keys) + f" | {o['clips']} |")
     fps = {t: rows["_overall"]["fps"] for t, rows in rep.items()}
     ratios = {f"{d}/{h}": fps[d] / fps[h] for d in fps if d.startswith("drasiw") for h in fps
               if h.startswith("hiob") and fps[h]}

@@ -41,6 +41,7 @@ def main():
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
 
+    from jwnn import settings
     from jwnn.clips import list_clips
     from jwnn.evaluate import batch, registry, report, runner, sweep
     from jwnn.evaluate.adapters import DrasiwAdapter
@@ -70,7 +71,7 @@ def main():
 
     phase("1", "drasiw-batch-median", lambda: batch.evaluate_batch(
         out, clips, base, name="drasiw-batch-median", grid="median", progress=progress))
-    grid = sweep.parse_grid(args.sweep, base)
+    grid = settings.parse_grid(args.sweep)
     res = {}
 
     def do_sweep():
@@ -103,7 +104,7 @@ def main():
     print("|---|---|---|---|---|---|---|")
     for t, rows in rep.items():
         o = rows["_overall"]
-        cells = [report._fmt(o[k], k) for k in keys]
+        cells = [report.format_metric(o[k], k) for k in keys]
         print(f"| {t} | " + " | ".join(cells) + f" | {o['clips']} |")
     if res.get("overall"):
         print(f"\nbest sweep setting (mean AUC on the common grid): {res['overall']}")

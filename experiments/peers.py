@@ -74,7 +74,7 @@ def main():
     print("|---|---|---|---|---|---|---|")
     for t, rows in rep.items():
         o = rows["_overall"]
-        print(f"| {t} | " + " | ".join(report._fmt(o[k], k) for k in keys) + f" | {o['clips']} | {o['frames']} |")
+        print(f"| {t} | " + " | ".join(report.format_metric(o[k], k) for k in keys) + f" | {o['clips']} | {o['frames']} |")
     if "nano" in rep:
         o = rep["nano"]["_overall"]
         log["nano_vs_expected"] = {k: {"measured": o[k], "expected": v, "ok": abs(o[k] - v) <= NANO_TOL}

@@ -2,7 +2,7 @@
 the right exit code, and nothing tracked before a fault is lost.
 
 Most cases run ``jwnn.cli.main`` in this process with ``capfd`` (the real file descriptors 1 and 2,
-so decoder messages printed by C libraries would show); a few run ``python -m jwnn.cli`` in a
+so decoder messages printed by C libraries would show); a few run ``python -m jwnn`` in a
 subprocess to check the real exit status end to end.
 """
 import json
@@ -22,7 +22,6 @@ from jwnn.clips import make_dough_clip
 REPO = Path(__file__).resolve().parents[1]
 T = 24  # frames of the test clip (the fewest the dough phases allow is 23)
 SET = ["--set", "radius=3", "max_cells=16", "n=4", "cap=4", "init_repeats=2"]
-CONFIG = ["--config", "radius=3", "max_cells=16", "n=4", "cap=4", "init_repeats=2"]
 
 
 def write_otb(folder: Path, seed: int = 1, gt: bool = True) -> Path:
@@ -130,7 +129,7 @@ def test_empty_folder_and_frames_without_truth(tmp_path, capfd):
         assert rc == 2
         one_line(err, command, f"{T} frames but no ground truth", "--box x,y,w,h")
     rc, stdout, err = run_cli(capfd, "eval", "--clips", frames, "--trackers", "drasiw", "--out", tmp_path / "e",
-                              *CONFIG)
+                              *SET)
     assert rc == 2
     one_line(err, "eval", "no (tracker, clip) pair succeeded")
     rep = json.loads((tmp_path / "e" / "report.json").read_text())
@@ -185,7 +184,11 @@ def test_bad_settings_name_the_subcommand(otb, capfd, tmp_path):
     (["follow", "{clip}", "--eps", "-1"], ["eps must be a finite number >= 0"]),
     (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--grid", "0x0"], ["--grid HxW needs at least 1x1"]),
     (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--sweep", "n=4,99"], ["tuple size n"]),
-    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--config", "{{bad json"], ["Expecting property name"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--set", "{{bad json"], ["Expecting property name"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--set", "n=4,6"], ["--set n=4,6", "one value", "--sweep"]),
+    (["eval", "--clips", "{clip}", "--out", "{tmp}/e", "--sweep", "bogus=1,2"], ["--sweep bogus", "unknown", "known:"]),
+    (["track", "{clip}", "--set", "scales=0.95,1"], ["tuple is written in brackets: scales=[0.95,1]"]),
+    (["demo", "--set", "filter_params.x=1"], ["filter 'multi' has no setting 'x'", "alpha"]),
     (["eval", "--clips", "{clip}"], ["--clips and --out are required"]),
 ])
 def test_bad_arguments_are_one_line(otb, tmp_path, capfd, argv, words):
@@ -202,7 +205,7 @@ def test_paths_that_cannot_be_used(tmp_path, capfd):
     rc, stdout, err = run_cli(capfd, "demo", "--frames", "30", "--out", tmp_path / "file" / "out", *SET)
     assert rc == 2 and "tracked" not in stdout  # fails before tracking
     one_line(err, "demo", "cannot use", "Not a directory")
-    rc, _, err = run_cli(capfd, "eval", "--clips", tmp_path, "--out", tmp_path / "e", "--config", tmp_path / "no.json")
+    rc, _, err = run_cli(capfd, "eval", "--clips", tmp_path, "--out", tmp_path / "e", "--set", tmp_path / "no.json")
     assert rc == 2
     one_line(err, "eval", "no.json", "No such file")
     rc, _, err = run_cli(capfd, "eval", "--clips", tmp_path / "nowhere", "--out", tmp_path / "e")
@@ -233,14 +236,14 @@ def test_eval_failures_exit_codes_and_resume_settings(otb_master, tmp_path, capf
     rc, _, err = run_cli(capfd, "eval", "--clips", clips, "--trackers", "absent", "--out", out)
     assert rc == 2
     one_line(err, "eval", "no tracker asked for can run here", "absent: it is not installed here")
-    rc, stdout, err = run_cli(capfd, "eval", "--clips", clips / "broken", "--trackers", "drasiw", "--out", out, *CONFIG)
+    rc, stdout, err = run_cli(capfd, "eval", "--clips", clips / "broken", "--trackers", "drasiw", "--out", out, *SET)
     assert rc == 2
     one_line(err, "eval", "no (tracker, clip) pair succeeded (1 failed")
     assert stdout.rstrip().splitlines()[-2:] == ["failed: 1 of 1 (tracker, clip) pairs",
                                                  stdout.rstrip().splitlines()[-1]]
     assert "drasiw / broken: FrameError: clip 'broken', frame 0: unreadable frame:" in stdout and "0 bytes" in stdout
     assert list((out / "plots").iterdir()) == [] and "No artists" not in err
-    rc, stdout, err = run_cli(capfd, "eval", "--clips", clips, "--trackers", "drasiw,absent", "--out", out, *CONFIG)
+    rc, stdout, err = run_cli(capfd, "eval", "--clips", clips, "--trackers", "drasiw,absent", "--out", out, *SET)
     assert rc == 0 and err.strip() == "jwnn eval: skipping absent: it is not installed here"
     assert "drasiw / good: ok" in stdout
     assert stdout.rstrip().splitlines()[-3:-1] == ["failed: 1 of 2 (tracker, clip) pairs; 1 trackers not run",
@@ -249,12 +252,12 @@ def test_eval_failures_exit_codes_and_resume_settings(otb_master, tmp_path, capf
     assert {p.name for p in (out / "plots").iterdir()} == {"precision.png", "success.png", "error_good.png"}
     rec = json.loads((out / "results" / "drasiw" / "good.json").read_text())
     rc, _, err = run_cli(capfd, "eval", "--clips", clips / "good", "--trackers", "drasiw", "--out", out,
-                         *CONFIG, "cap=6")
+                         *SET, "cap=6")
     assert rc == 2
     one_line(err, "eval", "made with other settings (drasiw/good)", "--force")
     assert json.loads((out / "results" / "drasiw" / "good.json").read_text()) == rec  # untouched
     rc, _, err = run_cli(capfd, "eval", "--clips", clips / "good", "--trackers", "drasiw", "--out", out,
-                         *CONFIG, "cap=6", "--force")
+                         *SET, "cap=6", "--force")
     assert rc == 0
     redone = json.loads((out / "results" / "drasiw" / "good.json").read_text())
     assert redone["settings"]["cap"] == 6 and redone["settings_hash"] != rec["settings_hash"]
@@ -274,7 +277,7 @@ def _env():
 ])
 def test_real_process_exit_status(tmp_path, argv, code, words):
     argv = [a.replace("{clip}", str(tmp_path)) for a in argv] + ["--out", str(tmp_path / "o")]
-    p = subprocess.run([sys.executable, "-m", "jwnn.cli", *argv], capture_output=True, text=True, env=_env(),
+    p = subprocess.run([sys.executable, "-m", "jwnn", *argv], capture_output=True, text=True, env=_env(),
                        cwd=tmp_path, timeout=300)
     assert p.returncode == code, p.stderr
     assert "Traceback" not in p.stderr

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jwnn import atomic
-from test_cli_errors import CONFIG, T, write_otb
+from test_cli_errors import SET, T, write_otb
 
 REPO = Path(__file__).resolve().parents[1]
 N_CLIPS = 3
@@ -32,7 +32,7 @@ def _env(cache: Path) -> dict:
 
 def _argv(clips: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "jwnn.cli", "eval", "--clips", str(clips), "--trackers", "drasiw",
-            "--no-batch", "--no-plots", "--out", str(out), *CONFIG]
+            "--no-batch", "--no-plots", "--out", str(out), *SET]
 
 
 def _done(out: Path) -> int:

@@ -14,6 +14,7 @@ from hypothesis import given, settings, strategies as st
 
 from jwnn.clips import make_dough_clip
 from jwnn.evaluate import batch, runner, sweep
+from jwnn.settings import parse_grid
 from jwnn.track import TrackerConfig
 
 SMALL = TrackerConfig.paper(radius=3, max_cells=16, n=4)
@@ -147,7 +148,7 @@ def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
 
 def test_sweep_in_one_run_and_best(tmp_path):
     clips = small_clips()[:2]
-    grid = sweep.parse_grid(["policy=forget,frozen"], SMALL)
+    grid = parse_grid(["policy=forget,frozen"])
     assert grid == {"policy": ["forget", "frozen"]}
     res = sweep.run_sweep(tmp_path, clips, SMALL, grid, grid_mode=(12, 12), progress=False)
     names = ["drasiw@policy=forget", "drasiw@policy=frozen"]
@@ -158,10 +159,10 @@ def test_sweep_in_one_run_and_best(tmp_path):
         vals = [json.loads(runner.result_paths(tmp_path, n, c.name)[1].read_text())["metrics"]["auc"] for n in names]
         assert best["auc"] == pytest.approx(max(vals))
     assert (tmp_path / "sweep.md").read_text().startswith("# Sweep (auc)")
-    with pytest.raises(ValueError, match="unknown tracker setting"):
-        sweep.parse_grid(["bogus=1,2"])
-    with pytest.raises(ValueError, match="integers"):
-        sweep.parse_grid(["n=a,b"])
+    with pytest.raises(ValueError, match="unknown setting 'bogus'"):
+        parse_grid(["bogus=1,2"])
+    with pytest.raises(ValueError, match="whole number"):
+        parse_grid(["n=a,b"])
 
 
 def free_port():
@@ -185,8 +186,8 @@ def test_two_processes_split_and_gather(tmp_path):
     port = free_port()
     cfg = json.dumps(SMALL.to_dict())
     procs = [subprocess.Popen(
-        [sys.executable, "-m", "jwnn.cli_eval", "eval", "--clips", str(root), "--trackers", "drasiw",
-         "--out", str(out), "--config", cfg, "--grid", "12x12", "--quiet", "--no-plots",
+        [sys.executable, "-m", "jwnn.cli", "eval", "--clips", str(root), "--trackers", "drasiw",
+         "--out", str(out), "--set", cfg, "--grid", "12x12", "--quiet", "--no-plots",
          "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
         cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
     outs = [p.communicate(timeout=240) for p in procs]

@@ -235,16 +235,16 @@ def write_otb(folder, clip):
 
 
 def test_cli_eval_skips_missing_and_writes_report(clip, tmp_path, capsys):
-    from jwnn import cli_eval
+    from jwnn import cli
 
     write_otb(tmp_path / "clips" / "a", clip.subclip(0, 10))
     out = tmp_path / "out"
-    assert cli_eval.main(["eval", "--clips", str(tmp_path / "clips"), "--trackers", "nope", "--out", str(out)]) == 2
+    assert cli.main(["eval", "--clips", str(tmp_path / "clips"), "--trackers", "nope", "--out", str(out)]) == 2
     missing = [n for n, why in registry.availability().items() if why][:1]
     names = ",".join(["MIL"] + missing)
     if adapters.opencv_missing("MIL"):
         pytest.skip("no MIL here")
-    rc = cli_eval.main(["eval", "--clips", str(tmp_path / "clips"), "--trackers", names, "--out", str(out),
+    rc = cli.main(["eval", "--clips", str(tmp_path / "clips"), "--trackers", names, "--out", str(out),
                         "--quiet", "--no-plots"])
     assert rc == 0
     err = capsys.readouterr().err
@@ -252,17 +252,18 @@ def test_cli_eval_skips_missing_and_writes_report(clip, tmp_path, capsys):
         assert f"skipping {n}" in err
     data = json.loads((out / "report.json").read_text())
     assert list(data) == ["MIL"] and data["MIL"]["a"]["fps"] > 0
-    assert cli_eval.main(["eval", "--list"]) == 0
+    assert cli.main(["eval", "--list"]) == 0
 
 
 def test_cli_config_parsing():
-    from jwnn.cli_eval import _config, _grid
+    from jwnn import settings
+    from jwnn.cli.evaluate import retina_grid
 
-    assert _config(['{"n": 6, "radius": 4}']).n == 6
-    c = _config(["n=6", "filter=otsu", "filter_params.focus=0.4"])
+    assert settings.config(['{"n": 6, "radius": 4}']).n == 6
+    c = settings.config(["n=6", "filter=otsu", "filter_params.focus=0.4"])
     assert c.n == 6 and c.filter == "otsu" and dict(c.filter_params) == {"focus": 0.4}
-    with pytest.raises(ValueError, match="unknown tracker settings"):
-        _config(["bogus=1"])
-    assert _grid("40x30") == (40, 30) and _grid("exact") == "exact"
+    with pytest.raises(ValueError, match="unknown setting 'bogus'"):
+        settings.config(["bogus=1"])
+    assert retina_grid("40x30") == (40, 30) and retina_grid("exact") == "exact"
     with pytest.raises(ValueError, match="--grid"):
-        _grid("big")
+        retina_grid("big")

@@ -9,7 +9,7 @@ import pytest
 from jwnn.clips.clip import Clip
 from jwnn.errors import ClipError
 from jwnn.track import TrackerConfig
-from jwnn.track.follow import _events, camera_size, follow
+from jwnn.track.follow import camera_size, count_exits, follow
 
 SMALL = TrackerConfig.paper(radius=3, max_cells=16, n=4, cap=4, init_repeats=2, filter="otsu")
 
@@ -76,11 +76,11 @@ def test_window_stops_at_the_frame_border():
 
 def test_failures_count_each_exit():
     valid = np.ones(8, bool)
-    assert _events(np.array([1, 1, 0, 0, 1, 0, 1, 1], bool), valid) == 2
-    assert _events(np.array([0, 0, 1, 1, 1, 1, 1, 1], bool), valid) == 1  # starting outside counts once
-    assert _events(np.ones(8, bool), valid) == 0
+    assert count_exits(np.array([1, 1, 0, 0, 1, 0, 1, 1], bool), valid) == 2
+    assert count_exits(np.array([0, 0, 1, 1, 1, 1, 1, 1], bool), valid) == 1  # starting outside counts once
+    assert count_exits(np.ones(8, bool), valid) == 0
     # invalid frames (no truth) are skipped, they neither leave nor return
-    assert _events(np.array([1, 0, 1, 0, 1, 1, 1, 1], bool), np.array([1, 0, 1, 0, 1, 1, 1, 1], bool)) == 0
+    assert count_exits(np.array([1, 0, 1, 0, 1, 1, 1, 1], bool), np.array([1, 0, 1, 0, 1, 1, 1, 1], bool)) == 0
 
 
 def test_target_faster_than_the_servo_fails_and_counts():
@@ -120,11 +120,11 @@ def _write_otb(folder, clip):
 
 
 def _parser():
-    from jwnn import follow_cli
+    from jwnn.cli import follow as follow_command
 
     p = argparse.ArgumentParser(prog="jwnn")
     sub = p.add_subparsers(dest="command", required=True)
-    follow_cli.add_parser(sub)
+    follow_command.add_parser(sub)
     return p
 
 
@@ -158,9 +158,6 @@ def test_follow_command_default_clip_and_errors(tmp_path, capsys):
 def test_registered_in_the_jwnn_command_line():
     from jwnn import cli
 
-    try:
-        parser = cli.build_parser()
-    except AttributeError as e:  # another module's hook is broken (reported); ours is tested above
-        pytest.skip(f"jwnn.cli.build_parser fails before reaching jwnn.follow_cli: {e}")
+    parser = cli.build_parser()
     args = parser.parse_args(["follow", "default", "--eps", "0.25"])
     assert args.eps == 0.25 and args.clip == "default"

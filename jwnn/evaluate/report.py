@@ -85,7 +85,9 @@ def summary(records: dict[str, dict[str, dict]]) -> dict:
     return out
 
 
-def _fmt(v, key):
+def format_metric(v, key: str) -> str:
+    """A metric ``key``'s value as a report cell: ``-`` when missing or not finite, TE / CE (px) and
+    fps with 1 decimal, the rest (SR, precision@20, AUC, J, F) with 3."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     if key == "fps":
@@ -106,7 +108,7 @@ def markdown(rep: dict, title: str = "Evaluation") -> str:
              "|---|" + "---|" * (len(KEYS) + len(both) + 2)]
     for t in trackers:
         o = rep[t]["_overall"]
-        lines.append(f"| {t} | " + " | ".join(_fmt(o.get(k), k) for k in KEYS + both)
+        lines.append(f"| {t} | " + " | ".join(format_metric(o.get(k), k) for k in KEYS + both)
                      + f" | {o['clips']} | {o['failed']} |")
     if seg:
         lines += ["", "## Segmentation (mean over clips with masks)", "", SEG_NOTE, "",
@@ -114,7 +116,7 @@ def markdown(rep: dict, title: str = "Evaluation") -> str:
                   "|---|---|" + "---|" * (len(SEG) + 1)]
         for t in seg:
             o = rep[t]["_overall"]
-            lines.append(f"| {t} | {o['mask_source']} | " + " | ".join(_fmt(o[k], k) for k in SEG)
+            lines.append(f"| {t} | {o['mask_source']} | " + " | ".join(format_metric(o[k], k) for k in SEG)
                          + f" | {o['mask_clips']} |")
     for k in KEYS + both:
         lines += ["", f"## {LABELS[k]}", "", "| clip | " + " | ".join(trackers) + " |",
@@ -123,9 +125,9 @@ def markdown(rep: dict, title: str = "Evaluation") -> str:
             cells = []
             for t in trackers:
                 r = rep[t].get(c)
-                cells.append("n/a" if r is None else ("failed" if "error" in r else _fmt(r.get(k), k)))
+                cells.append("n/a" if r is None else ("failed" if "error" in r else format_metric(r.get(k), k)))
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        lines.append("| **mean** | " + " | ".join(_fmt(rep[t]["_overall"].get(k), k) for t in trackers) + " |")
+        lines.append("| **mean** | " + " | ".join(format_metric(rep[t]["_overall"].get(k), k) for t in trackers) + " |")
     fails = failures(rep)
     if fails:
         lines += ["", "## Failures", ""] + [f"- {t} / {c}: {e}" for t, c, e in fails]

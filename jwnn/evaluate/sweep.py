@@ -1,102 +1,28 @@
 """Parameter sweeps: a grid over TrackerConfig fields, every setting evaluated in one batched run.
 
-A grid is ``{field: [values]}`` (from ``["n=6,8", "radius=8,10", "filter=gregor,otsu"]`` on the
-command line; ``filter_params.<name>=v1,v2`` sweeps a filter setting). Every setting is a group of
-:mod:`jwnn.evaluate.batch` named ``drasiw@<field>=<value>,...``; all groups run in lockstep over time,
+A grid is ``{key: [values]}``, read by :func:`jwnn.settings.parse_grid` from the settings grammar
+(``["n=6,8", "radius=8,10", "filter=gregor,otsu", "scales=[1],[0.95,1,1.05]"]`` on the command
+line; ``filter_params.<name>=v1,v2`` sweeps a filter setting). Every setting is a group of
+:mod:`jwnn.evaluate.batch` named ``drasiw@<key>=<value>,...`` (:func:`jwnn.settings.tag`, the
+setting in the same grammar); all groups run in lockstep over time,
 so each frame of each clip is decoded once for the whole sweep. The best setting per clip and
 overall (highest mean over clips) is chosen by one criterion (default AUC) and written to
 ``sweep.json`` / ``sweep.md``.
 """
 from __future__ import annotations
 
-import dataclasses
-import itertools
 import json
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from jwnn import atomic
+from jwnn import atomic, settings
 from jwnn.evaluate import batch, runner
 from jwnn.evaluate.files import jsonable
 from jwnn.track import TrackerConfig
 
 CRITERIA = ("auc", "precision20", "sr")
-
-
-def _value(field: str, text: str, base: TrackerConfig):
-    if field.startswith("filter_params."):
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError:
-            return text
-    if not hasattr(base, field):
-        known = sorted(f.name for f in dataclasses.fields(TrackerConfig))
-        raise ValueError(f"unknown tracker setting {field!r} in the sweep; known: {known}")
-    default = getattr(base, field)
-    if isinstance(default, bool):
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{field} takes true/false; got {text!r}")
-        return text.lower() in ("true", "1")
-    if isinstance(default, int):
-        try:
-            return int(text)
-        except ValueError:
-            raise ValueError(f"{field} takes integers; got {text!r}") from None
-    if isinstance(default, float):
-        return float(text)
-    return text
-
-
-def parse_grid(specs, base: TrackerConfig | None = None) -> dict[str, list]:
-    """``["n=6,8", "radius=8,10"]`` (or a dict of lists) -> ``{"n": [6, 8], "radius": [8, 10]}``."""
-    base = base or TrackerConfig()
-    known = {f.name for f in dataclasses.fields(TrackerConfig)}
-    if isinstance(specs, dict):
-        items = [(k, list(v) if isinstance(v, (list, tuple)) else [v]) for k, v in specs.items()]
-        items = [(k, [_value(k, str(x), base) if isinstance(x, str) else x for x in v]) for k, v in items]
-    else:
-        items = []
-        for s in specs:
-            if "=" not in s:
-                raise ValueError(f"a sweep entry is field=v1,v2,...; got {s!r}")
-            k, vals = s.split("=", 1)
-            k = k.strip()
-            items.append((k, [_value(k, v.strip(), base) for v in vals.split(",") if v.strip()]))
-    grid = {}
-    for k, v in items:
-        if k not in known and not k.startswith("filter_params."):
-            raise ValueError(f"unknown tracker setting {k!r} in the sweep; known: {sorted(known)}")
-        if not v:
-            raise ValueError(f"sweep field {k!r} has no values")
-        grid[k] = v
-    return grid
-
-
-def _apply(base: TrackerConfig, setting: dict) -> TrackerConfig:
-    plain = {k: v for k, v in setting.items() if not k.startswith("filter_params.")}
-    fp = dict(base.filter_params)
-    fp.update({k.split(".", 1)[1]: v for k, v in setting.items() if k.startswith("filter_params.")})
-    if "filter" in plain and plain["filter"] != base.filter and not any(
-            k.startswith("filter_params.") for k in setting):
-        fp = {}  # another filter does not take this one's settings
-    return base.replace(**plain, filter_params=tuple(sorted(fp.items())))
-
-
-def tag(setting: dict, prefix: str = "drasiw") -> str:
-    """The results name of a setting, e.g. ``drasiw@n=6,radius=8``."""
-    return prefix + "@" + ",".join(f"{k}={v}" for k, v in setting.items())
-
-
-def settings(base: TrackerConfig, grid: dict[str, list], prefix: str = "drasiw") -> list[tuple[str, TrackerConfig]]:
-    """Every ``(name, config)`` of the grid's product (invalid combinations raise ValueError)."""
-    keys = list(grid)
-    out = []
-    for combo in itertools.product(*(grid[k] for k in keys)):
-        s = dict(zip(keys, combo))
-        out.append((tag(s, prefix), _apply(base, s)))
-    return out
 
 
 def best(records: dict[str, dict[str, dict]], criterion: str = "auc") -> dict:
@@ -120,14 +46,16 @@ def best(records: dict[str, dict[str, dict]], criterion: str = "auc") -> dict:
             "clips_compared": common}
 
 
-def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid: dict[str, list], *,
+def run_sweep(out, clips: Sequence, base: TrackerConfig | None, grid, *,
               grid_mode="exact", criterion: str = "auc", resume: bool = True, force: bool = False,
               devices=None, lanes: int | None = None, progress: bool = True, distributed: bool = False,
               prefix: str = "drasiw", on_record=None) -> dict:
-    """Evaluate every setting of ``grid`` over ``clips`` in one lockstep batched run; write
+    """Evaluate every setting of ``grid`` (``{key: [values]}`` or its items, e.g. ``["n=6,8"]``:
+    :func:`jwnn.settings.parse_grid`) over ``clips`` in one lockstep batched run; write
     ``sweep.json`` / ``sweep.md`` into ``out`` and return the :func:`best` summary (plus settings)."""
     base = base or TrackerConfig()
-    named = settings(base, grid, prefix)
+    grid = settings.parse_grid(grid)
+    named = settings.expand(base, grid, prefix)
     if distributed:
         clips = batch.process_share(clips)
     failures: dict[str, dict] = {}

@@ -103,8 +103,9 @@ def _clamp_camera(p, size, frame_hw):
     return np.clip(p, 0.0, [max(W - size[0], 0), max(H - size[1], 0)])
 
 
-def _events(flags: np.ndarray, valid: np.ndarray) -> int:
-    """How many times ``flags`` goes from True to False over the valid frames (a start outside counts once)."""
+def count_exits(flags: np.ndarray, valid: np.ndarray) -> int:
+    """How many times ``flags`` (bool ``[T]``, e.g. target inside the camera) goes from True to False
+    over the ``valid`` frames (bool ``[T]``; a start outside counts once): the follower's failures."""
     f = flags[valid]
     if f.size == 0:
         return 0
@@ -224,13 +225,13 @@ def follow_metrics(pointing, offset, inside, in_window, valid, response, seconds
         "pointing_error_median": float(np.median(pe)),
         "pointing_error_max": float(np.max(pe)),
         "target_offset": float(np.nanmean(offset)) if np.any(valid) else float("nan"),
-        "failures": _events(np.asarray(inside), np.asarray(valid)),
+        "failures": count_exits(np.asarray(inside), np.asarray(valid)),
         "frames_out": int(np.sum(np.asarray(valid) & ~np.asarray(inside))),
-        "window_exits": _events(np.asarray(in_window), np.asarray(valid)),
+        "window_exits": count_exits(np.asarray(in_window), np.asarray(valid)),
         "quality": float(np.mean(response[1:])) if n > 1 else float("nan"),
         "fps": float(n / max(float(np.sum(seconds)), 1e-12)),
     }
     return out
 
 
-__all__ = ["FollowResult", "follow", "follow_metrics", "camera_size", "DEFAULT_CAMERA", "DEFAULT_EPS"]
+__all__ = ["FollowResult", "follow", "follow_metrics", "camera_size", "count_exits", "DEFAULT_CAMERA", "DEFAULT_EPS"]

@@ -15,7 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from jwnn import atomic
-from jwnn.errors import SettingsError
+from jwnn.cli.common import (add_progress, add_skip_bad_frames, add_tracker_options, dough_clip, format_table,
+                             frame_report, load_user_clip, parse_box, progress_wanted, remove_stale, stopped_at,
+                             tracker_config, write_table)
+from jwnn.errors import JwnnError, SettingsError
 
 FOLLOW_OUTPUTS = ("metrics.json", "camera.txt", "boxes.txt", "pointing_error.png")
 
@@ -25,8 +28,6 @@ TRACK_KEYS = ("sr", "te", "te_until_failure", "ce", "precision20")
 
 
 def _load(args):
-    from jwnn.cli import dough_clip, load_user_clip
-
     if args.clip == "default":
         if args.box is not None:
             raise SettingsError("--box is not used with the built-in clip (it has exact boxes)")
@@ -34,7 +35,8 @@ def _load(args):
     return load_user_clip(args)
 
 
-def _camera(text):
+def parse_camera(text):
+    """``--camera``: a fraction of each frame side or ``W,H`` pixels (an argparse type)."""
     import argparse
 
     parts = [p for p in text.replace(" ", "").split(",") if p]
@@ -52,7 +54,6 @@ def _camera(text):
 def write_follow_outputs(clip, result, out: Path) -> dict:
     """Metrics JSON, per-frame camera/boxes and the pointing-error plot of a follower run."""
     from jwnn import viz
-    from jwnn.cli import frame_report, remove_stale, write_table
 
     out.mkdir(parents=True, exist_ok=True)
     write_table(out / "camera.txt", result.camera, "%.0f")
@@ -75,8 +76,6 @@ def write_follow_outputs(clip, result, out: Path) -> dict:
 
 def format_follow(result) -> str:
     """The short stdout table: follower metrics, then the tracker's in frame coordinates."""
-    from jwnn.cli import format_table
-
     m = result.metrics
     lines = [format_table({"follower": m}, FOLLOW_KEYS)]
     if "tracking" in m:
@@ -84,13 +83,11 @@ def format_follow(result) -> str:
     return "\n".join(lines)
 
 
-def cmd_follow(args) -> int:
-    from jwnn.cli import make_config, progress_wanted, stopped_at
-    from jwnn.errors import JwnnError
+def run(args) -> int:
     from jwnn.track.follow import follow
 
     clip = _load(args)
-    config = make_config(args)
+    config = tracker_config(args)
     try:
         result = follow(clip, config, camera=args.camera, eps=args.eps, progress=progress_wanted(args))
     except JwnnError:
@@ -110,9 +107,8 @@ def cmd_follow(args) -> int:
     return 0
 
 
-def add_parser(subparsers) -> None:
-    """Add ``follow`` to the ``jwnn`` command line (called by :func:`jwnn.cli.build_parser`)."""
-    from jwnn.cli import add_progress, add_skip_bad_frames, parse_box
+def add_parser(subparsers):
+    """Add ``follow`` to the ``jwnn`` command line; returns its parser."""
     from jwnn.track.follow import DEFAULT_CAMERA, DEFAULT_EPS
 
     p = subparsers.add_parser("follow", help="simulate the WiSARD follower: a camera window moved by the servo law")
@@ -120,17 +116,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("--box", type=parse_box, help="first box x,y,w,h (needed without ground truth)")
     p.add_argument("--out", help="output folder (default runs/follow_<clip>)")
     p.add_argument("--eps", type=float, default=DEFAULT_EPS, help=f"servo gain (default {DEFAULT_EPS}; 0 = fixed camera)")
-    p.add_argument("--camera", type=_camera, default=DEFAULT_CAMERA,
+    p.add_argument("--camera", type=parse_camera, default=DEFAULT_CAMERA,
                    help=f"camera window: fraction of each frame side (default {DEFAULT_CAMERA}) or W,H pixels")
     p.add_argument("--seed", type=int, default=0, help="seed of the built-in clip (CLIP = default)")
     p.add_argument("--frames", type=int, default=300, help="frames of the built-in clip (CLIP = default)")
-    p.add_argument("--preset", choices=("paper", "default"), default="paper",
-                   help="tracker preset (default paper: the follower paper's tracker; or the default tracker)")
-    p.add_argument("--filter", help="binarisation filter (gregor, otsu, kalman, kirsch, graycolour, grabcut, multi)")
-    p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="tracker settings, e.g. policy=reset n=8")
+    add_tracker_options(p, preset="paper")  # the follower paper's tracker
     add_skip_bad_frames(p)
     add_progress(p)
-    p.set_defaults(func=cmd_follow)
+    p.set_defaults(func=run)
+    return p
 
 
-__all__ = ["add_parser", "cmd_follow", "write_follow_outputs", "format_follow"]
+__all__ = ["add_parser", "run", "write_follow_outputs", "format_follow", "parse_camera"]

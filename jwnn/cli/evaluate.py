@@ -1,8 +1,14 @@
 """``jwnn eval``: run trackers over clips with one set of metrics, batched and sharded for DRASiW.
 
-    jwnn eval --clips DIR --trackers drasiw,MIL,KCF --out OUT [--config JSON | key=value ...]
+    jwnn eval --clips DIR --trackers drasiw,MIL,KCF --out OUT [--set key=value ... | JSON | FILE.json]
               [--sweep n=6,8 radius=8,10 ...] [--batch/--no-batch] [--grid exact|median|HxW]
     jwnn eval --list
+
+--set applies to each DRASiW tracker over its own preset (drasiw: the default, drasiw-paper: the
+papers'); --sweep's settings are taken over the default with --set. Both read the settings grammar of
+jwnn.settings: one value per key in --set, several (comma-separated) in --sweep, tuples in
+brackets, e.g. --sweep n=6,8 scales=[1],[0.95,1,1.05] filter_params.alpha=0.4,0.5. --config is a
+deprecated name of --set.
 
 Writes OUT/results/<tracker>/<clip>.{txt,json} as each clip finishes, atomically; a rerun resumes
 the clips done with the same settings and refuses results made with others (--force redoes them).
@@ -14,8 +20,7 @@ them); otherwise one line per finished clip. Several hosts: ``--coordinator HOST
 --num-processes N --process-id I`` on each; the clips are split by process index and process 0
 writes the report once all have finished.
 
-``add_eval_parser(subparsers)`` / ``run_eval(args)`` plug into ``jwnn.cli``; ``python -m
-jwnn.cli_eval ...`` runs it alone.
+``add_parser(subparsers)`` / ``run(args)`` plug into :mod:`jwnn.cli`.
 """
 from __future__ import annotations
 
@@ -24,45 +29,20 @@ import json
 import sys
 from pathlib import Path
 
-from jwnn.errors import ClipError, JwnnError, NeedsBoxError, SettingsError
+from jwnn.cli.common import add_progress, add_set, add_skip_bad_frames, progress_wanted
+from jwnn.errors import ClipError, JwnnError, JwnnWarning, NeedsBoxError, SettingsError
 
 
-def _config(items):
-    """``--config``: one JSON object, a .json file, or key=value pairs (values parsed as JSON);
-    None without items (each DRASiW tracker name then runs its own preset)."""
-    from jwnn.track import TrackerConfig
-
-    if not items:
-        return None
-    if len(items) == 1 and items[0].lstrip().startswith("{"):
-        return TrackerConfig.from_dict(json.loads(items[0]))
-    if len(items) == 1 and items[0].endswith(".json") and "=" not in items[0]:
-        return TrackerConfig.from_dict(json.loads(Path(items[0]).read_text()))
-    d: dict = {}
-    for it in items:
-        if "=" not in it:
-            raise ValueError(f"--config takes JSON or key=value pairs; got {it!r}")
-        k, v = it.split("=", 1)
-        try:
-            val = json.loads(v)
-        except json.JSONDecodeError:
-            val = v
-        if k.startswith("filter_params."):
-            d.setdefault("filter_params", {})[k.split(".", 1)[1]] = val
-        else:
-            d[k] = val
-    return TrackerConfig.from_dict(d)
-
-
-def _grid(text: str):
+def retina_grid(text: str):
+    """``--grid``: ``exact`` (each clip its own retina), ``median`` or ``HxW`` cells."""
     if text in ("exact", "median"):
         return text
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--grid is exact, median or HxW (e.g. 40x40); got {text!r}") from None
+        raise SettingsError(f"--grid is exact, median or HxW (e.g. 40x40); got {text!r}") from None
     if min(h, w) < 1:
-        raise ValueError(f"--grid HxW needs at least 1x1 cells; got {text!r}")
+        raise SettingsError(f"--grid HxW needs at least 1x1 cells; got {text!r}")
     return (h, w)
 
 
@@ -80,16 +60,18 @@ def resolve_clips(paths) -> list[Path]:
     return out
 
 
-def add_eval_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the ``eval`` sub-command to an argparse ``subparsers`` object; returns its parser."""
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``eval`` to the ``jwnn`` command line; returns its parser."""
     p = subparsers.add_parser("eval", help="evaluate trackers on clips (metrics, plots, sweeps)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--clips", nargs="+", help="a folder of clips, or clip folders / videos")
     p.add_argument("--trackers", default="drasiw,MIL", help="comma-separated names (see --list)")
-    p.add_argument("--config", nargs="+", default=None, metavar="JSON|key=value",
-                   help="DRASiW settings: a JSON object, a .json file or key=value pairs")
-    p.add_argument("--sweep", nargs="+", default=None, metavar="key=v1,v2",
-                   help="also sweep DRASiW settings over this grid in one batched run")
+    add_set(p)
+    p.add_argument("--config", nargs="+", action="extend", default=None, metavar="KEY=VALUE",
+                   help="deprecated: the old name of --set")
+    p.add_argument("--sweep", nargs="+", action="extend", default=None, metavar="KEY=V1,V2",
+                   help="also sweep DRASiW settings over this grid in one batched run (several values "
+                        "comma-separated, tuples in brackets: n=6,8 scales=[1],[0.95,1,1.05])")
     p.add_argument("--criterion", default="auc", choices=("auc", "precision20", "sr"),
                    help="what the sweep's best setting maximises")
     p.add_argument("--out", help="output folder")
@@ -106,11 +88,9 @@ def add_eval_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (several processes)")
     p.add_argument("--num-processes", type=int, default=None)
     p.add_argument("--process-id", type=int, default=None)
-    from jwnn.cli import add_progress, add_skip_bad_frames
-
     add_skip_bad_frames(p)
     add_progress(p)
-    p.set_defaults(func=run_eval)
+    p.set_defaults(func=run)
     return p
 
 
@@ -140,63 +120,60 @@ def _first_line(text: str, width: int = 200) -> str:
     return line if len(line) <= width else line[: width - 3] + "..."
 
 
-def _tracker_config(spec, config, seed: int):
-    """The TrackerConfig a DRASiW tracker name runs with (``--config``, else its own preset:
-    ``drasiw`` the default, ``drasiw-paper`` the papers'); None for the other families."""
+def tracker_config(spec, changes: dict, seed: int):
+    """The TrackerConfig a DRASiW tracker name runs with: its own preset (``drasiw`` the default,
+    ``drasiw-paper`` the papers') with ``--seed`` and then ``--set`` (``changes``) applied; None for
+    the other families."""
+    from jwnn import settings
+
     if spec.family != "drasiw":
         return None
-    return config if config is not None else spec.factory(seed=seed).config
+    return settings.apply(spec.factory(seed=seed).config, changes)
 
 
-def _plans(specs, clips, config, grid, grid_spec, args) -> list[tuple]:
+def _plans(specs, clips, configs, grid, swept, args) -> list[tuple]:
     """``(results name, settings hash, clips)`` of every result this run will write."""
-    from jwnn.evaluate import batch, runner, sweep
+    from jwnn.evaluate import batch, runner
 
     plans = []
     for spec in specs:
-        cfg = _tracker_config(spec, config, args.seed)
+        cfg = configs[spec.name]
         if spec.jax and args.batch:
             plans += [(g.name, batch.group_hash(g), [clips[i] for i in g.clips])
                       for g in batch.plan_groups(clips, cfg, name=spec.name, grid=grid)]
         else:
             plans.append((spec.name, runner.settings_hash(spec.name, cfg, args.seed), clips))
-    base = config
-    if grid_spec and base is None:
-        from jwnn.track import TrackerConfig
-
-        base = TrackerConfig(seed=args.seed)
-    for name, cfg in (sweep.settings(base, grid_spec) if grid_spec else []):
+    for name, cfg in swept:
         plans += [(g.name, batch.group_hash(g), [clips[i] for i in g.clips])
                   for g in batch.plan_groups(clips, cfg, name=name, grid=grid)]
     return plans
 
 
-def run_eval(args) -> int:
+def run(args) -> int:
     """Run ``jwnn eval`` from parsed arguments; returns the exit status (user errors raise JwnnError)."""
-    from jwnn import atomic
-    from jwnn.cli import progress_wanted
+    import warnings
+
+    from jwnn import atomic, settings
     from jwnn.evaluate import batch, registry, report, runner, sweep
+    from jwnn.track import TrackerConfig
 
     if args.list:
         print(registry.describe())
         return 0
     if not args.clips or not args.out:
         raise SettingsError("--clips and --out are required (or --list)")
+    if args.config:
+        warnings.warn("--config is deprecated; use --set (the same settings)", JwnnWarning, stacklevel=2)
+    changes = settings.parse([*(args.config or []), *(args.set or [])])
+    grid = retina_grid(args.grid)
     try:
-        from jwnn.track import TrackerConfig
-
-        config = _config(args.config)
-        config = None if config is None else config.replace(seed=args.seed)
-        grid = _grid(args.grid)
         specs = [registry.get(n.strip()) for n in args.trackers.split(",") if n.strip()]
-        sweep_base = config if config is not None else TrackerConfig(seed=args.seed)
-        grid_spec = sweep.parse_grid(args.sweep, sweep_base) if args.sweep else None
-        if grid_spec:
-            sweep.settings(sweep_base, grid_spec)  # every combination must be a valid TrackerConfig
-    except JwnnError:
-        raise
-    except (ValueError, TypeError) as e:
+    except (ValueError, KeyError) as e:
         raise SettingsError(str(e)) from None
+    configs = {s.name: tracker_config(s, changes, args.seed) for s in specs}
+    sweep_base = settings.apply(TrackerConfig(seed=args.seed), changes)
+    grid_spec = settings.parse_grid(args.sweep) if args.sweep else None
+    swept = settings.expand(sweep_base, grid_spec) if grid_spec else []  # every combination must be valid
     paths = resolve_clips(args.clips)
     missing = {s.name: s.missing() for s in specs}
     runnable = [s for s in specs if missing[s.name] is None]
@@ -219,11 +196,11 @@ def run_eval(args) -> int:
     for c in clips:
         c.skip_bad_frames = args.skip_bad_frames
     if args.resume and not args.force:  # refuse before anything runs
-        other = sorted({(name, c) for name, h, cs in _plans(runnable, clips, config, grid, grid_spec, args)
+        other = sorted({(name, c) for name, h, cs in _plans(runnable, clips, configs, grid, swept, args)
                         for c in runner.check_resume(out, name, cs, h, force=True)})
         if other:
             raise runner.resume_error(out, other)
-    names = [s.name for s in runnable] + [n for n, _ in (sweep.settings(sweep_base, grid_spec) if grid_spec else [])]
+    names = [s.name for s in runnable] + [n for n, _ in swept]
     for name in names:
         for cn, e in load_errors.items():
             runner.write_failure(out, name, cn, e)
@@ -233,7 +210,7 @@ def run_eval(args) -> int:
     ran = []
     for spec in runnable:
         ran.append(spec.name)
-        cfg = _tracker_config(spec, config, args.seed)
+        cfg = configs[spec.name]
         if spec.jax and args.batch:
             batch.evaluate_batch(out, clips, cfg, name=spec.name, grid=grid, **common)
         else:
@@ -267,16 +244,3 @@ def run_eval(args) -> int:
         raise JwnnError(f"no (tracker, clip) pair succeeded ({len(fails)} failed, listed above)" if fails
                         else "no (tracker, clip) pair succeeded: no clip was evaluated")
     return 0
-
-
-def main(argv=None) -> int:
-    from jwnn.cli import Parser, run
-
-    parser = Parser(prog="jwnn")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_eval_parser(sub)
-    return run(parser, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

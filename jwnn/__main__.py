@@ -1,0 +1,6 @@
+"""``python -m jwnn ...``: the ``jwnn`` command."""
+import sys
+
+from jwnn.cli import main
+
+sys.exit(main())
