@@ -9,8 +9,9 @@ A setting is one command-line word, one of:
   ``filter``, ``scales``, ...), ``filter_params.NAME`` (one setting of the filter, e.g.
   ``filter_params.alpha=0.4``) or ``filter_params`` with a JSON object (all of the filter's
   settings, ``filter_params={}``: its defaults);
-- a JSON object, ``{"n": 6, "filter_params": {"alpha": 0.4}}`` (the keys as above; e.g. the
-  ``config`` of a ``metrics.json`` or the ``settings`` of an eval result);
+- a JSON object, ``{"n": 6, "filter_params": {"alpha": 0.4}}`` (the keys as above; e.g.
+  ``TrackerConfig.to_dict()``, as in the ``config`` of a ``metrics.json`` or the ``settings`` of an
+  eval result);
 - a path ending in ``.json`` that holds such an object.
 
 Items apply in order over a base config (the preset); a key given twice keeps the later value.

@@ -324,7 +324,7 @@ _coord = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_fr
 @settings(max_examples=80, deadline=None)
 @given(st.tuples(_coord, _coord, _coord, _coord))
 def test_first_box_is_a_clip_or_a_clip_error(frames_folder, box):
-    from jwnn.cli import parse_box
+    from jwnn.cli.common import parse_box
 
     try:
         clip = load_frames(frames_folder, box)

@@ -21,3 +21,29 @@ def test_no_shared_data_committed():
 
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     assert not [f for f in files if f.lower().endswith((".jpg", ".jpeg", ".mp4", ".webm", ".npz", ".onnx"))]
+
+
+def test_readme_commands_match_the_parser():
+    """Every option README's command-line block names exists on its subcommand, and its --set /
+    --sweep examples read in the settings grammar."""
+    import argparse
+
+    from jwnn import settings
+    from jwnn.cli import COMMANDS
+
+    sub = argparse.ArgumentParser(prog="jwnn").add_subparsers()
+    helps = {p.prog.split()[-1]: p.format_help() for p in (c.add_parser(sub) for c in COMMANDS)}
+    readme = (ROOT / "README.md").read_text()
+    block = re.search(r"## Command line\n\n```bash\n(.*?)```", readme, re.S).group(1)
+    lines = [line.split("#")[0] for line in block.splitlines() if line.startswith("jwnn ")]
+    assert {line.split()[1] for line in lines} == set(helps)
+    examples = 0
+    for line in lines:
+        command = line.split()[1]
+        for opt in re.findall(r"(?<![\w-])--[a-z][a-z-]*", line):
+            assert re.search(rf"(?<![\w-]){opt}\b", helps[command]), f"README: jwnn {command} {opt} does not exist"
+        for option, items in re.findall(r"(--set|--sweep) ((?:[\w.]+=\S+ ?)+)", line):
+            items = [i[:-1] if i.count("]") > i.count("[") else i for i in items.split()]
+            (settings.parse_grid if option == "--sweep" else settings.parse)(items, option)
+            examples += 1
+    assert examples >= 2

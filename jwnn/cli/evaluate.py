@@ -120,7 +120,7 @@ def _first_line(text: str, width: int = 200) -> str:
     return line if len(line) <= width else line[: width - 3] + "..."
 
 
-def tracker_config(spec, changes: dict, seed: int):
+def tracker_config(spec, changes: dict, seed: int, option: str = "--set"):
     """The TrackerConfig a DRASiW tracker name runs with: its own preset (``drasiw`` the default,
     ``drasiw-paper`` the papers') with ``--seed`` and then ``--set`` (``changes``) applied; None for
     the other families."""
@@ -128,7 +128,7 @@ def tracker_config(spec, changes: dict, seed: int):
 
     if spec.family != "drasiw":
         return None
-    return settings.apply(spec.factory(seed=seed).config, changes)
+    return settings.apply(spec.factory(seed=seed).config, changes, option)
 
 
 def _plans(specs, clips, configs, grid, swept, args) -> list[tuple]:
@@ -164,14 +164,15 @@ def run(args) -> int:
         raise SettingsError("--clips and --out are required (or --list)")
     if args.config:
         warnings.warn("--config is deprecated; use --set (the same settings)", JwnnWarning, stacklevel=2)
-    changes = settings.parse([*(args.config or []), *(args.set or [])])
+    option = "--set" if args.set or not args.config else "--config"
+    changes = settings.parse([*(args.config or []), *(args.set or [])], option)
     grid = retina_grid(args.grid)
     try:
         specs = [registry.get(n.strip()) for n in args.trackers.split(",") if n.strip()]
     except (ValueError, KeyError) as e:
         raise SettingsError(str(e)) from None
-    configs = {s.name: tracker_config(s, changes, args.seed) for s in specs}
-    sweep_base = settings.apply(TrackerConfig(seed=args.seed), changes)
+    configs = {s.name: tracker_config(s, changes, args.seed, option) for s in specs}
+    sweep_base = settings.apply(TrackerConfig(seed=args.seed), changes, option)
     grid_spec = settings.parse_grid(args.sweep) if args.sweep else None
     swept = settings.expand(sweep_base, grid_spec) if grid_spec else []  # every combination must be valid
     paths = resolve_clips(args.clips)
