@@ -49,7 +49,8 @@ def test_items_apply_in_order_over_the_base():
 
 
 def test_json_objects_and_files(tmp_path):
-    assert S.config(['{"n": 6, "radius": 4, "scales": [1, 1.05]}']) == DEFAULT.replace(n=6, radius=4, scales=(1.0, 1.05))
+    want = DEFAULT.replace(n=6, radius=4, scales=(1.0, 1.05))
+    assert S.config(['{"n": 6, "radius": 4, "scales": [1, 1.05]}']) == want
     small = TrackerConfig.paper(radius=3, max_cells=16, n=4, filter="otsu", filter_params={"focus": 0.4})
     f = tmp_path / "cfg.json"
     f.write_text(json.dumps(small.to_dict()))
@@ -217,8 +218,8 @@ def test_round_trip_of_hand_made_configs():
                       (DEFAULT.replace(filter="gregor", filter_params={"bins": (8, 4, 4)}), DEFAULT)):
         items = S.format_settings(cfg, base)
         assert S.config(items, base) == cfg, items
-    assert S.format_settings(PAPER.replace(filter_params=(("alpha", 0.4),)), PAPER.replace(filter_params=(("beta", 0.7),))) \
-        == ["filter_params={}", "filter_params.alpha=0.4"]
+    alpha, beta = PAPER.replace(filter_params=(("alpha", 0.4),)), PAPER.replace(filter_params=(("beta", 0.7),))
+    assert S.format_settings(alpha, beta) == ["filter_params={}", "filter_params.alpha=0.4"]
 
 
 # ----------------------------------------------------------------------------- the command line

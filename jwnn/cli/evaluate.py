@@ -25,7 +25,6 @@ writes the report once all have finished.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
