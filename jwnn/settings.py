@@ -58,8 +58,10 @@ __all__ = ["FIELDS", "known", "parse", "apply", "config", "parse_grid", "expand"
            "read_value", "coerce", "format_value", "format_settings"]
 
 FP = "filter_params"
-#: Each TrackerConfig field's kind: ``int``, ``float``, ``bool``, ``str`` or ``tuple``.
-FIELDS: dict[str, str] = {f.name: str(f.type) for f in dataclasses.fields(TrackerConfig)}
+#: Each TrackerConfig field's kind (its annotation): ``int``, ``float``, ``bool``, ``str`` or ``tuple``.
+FIELDS: dict[str, str] = {f.name: f.type if isinstance(f.type, str) else f.type.__name__
+                          for f in dataclasses.fields(TrackerConfig)}
+KINDS = ("int", "float", "bool", "str", "tuple")
 _INT = re.compile(r"[+-]?\d+")
 _SPECIAL = set(',[]{}"=') | {" ", "\t", "\n"}
 

@@ -1,5 +1,6 @@
 """The settings grammar (jwnn.settings) of --set and --sweep: hand-made cases, errors that name the
 bad key or value, and round trips (a config's settings written then read give the config back)."""
+import dataclasses
 import json
 
 import pytest
@@ -13,6 +14,11 @@ DEFAULT, PAPER = TrackerConfig(), TrackerConfig.paper()
 
 
 # ----------------------------------------------------------------------------- hand-made cases
+def test_every_tracker_setting_has_a_text_form():
+    assert list(S.FIELDS) == [f.name for f in dataclasses.fields(TrackerConfig)]
+    assert set(S.FIELDS.values()) <= set(S.KINDS), S.FIELDS  # a new kind of setting needs a rule here
+
+
 @pytest.mark.parametrize("item,key,value", [
     ("n=6", "n", 6),
     ("n = 6", "n", 6),
@@ -150,7 +156,11 @@ def scalars():
                      st.floats(allow_nan=False), st.text(max_size=12))
 
 
-filter_values = st.recursive(scalars(), lambda inner: st.lists(inner, max_size=4).map(tuple), max_leaves=8)
+def tuples_of(inner):
+    return st.lists(inner, max_size=4).map(tuple)
+
+
+filter_values = st.recursive(scalars(), tuples_of, max_leaves=8)
 
 
 @given(filter_values)
