@@ -65,6 +65,10 @@ class TrackerState(NamedTuple):
 
 
 class StepOutput(NamedTuple):
+    """What a step reports. The fields of :data:`OPTIONAL_OUTPUTS` are computed only when the tracker
+    was built asking for them (``build(..., outputs=...)``); the others are None (an empty pytree,
+    so ``vmap`` / ``lax.scan`` carry them for free)."""
+
     box: jax.Array  # [4] (x, y, w, h)
     centre: jax.Array  # [2] (x, y) box centre
     mi_centre: jax.Array  # [2] (x, y) centre of mass of the mental image, frame pixels
@@ -82,6 +86,28 @@ class StepOutput(NamedTuple):
     mask: jax.Array  # [h, w] bool object mask in retina cells over the box (jwnn.track.mask)
 
 
+#: The StepOutput fields a step computes only on request; the rest (box, centre, response,
+#: confidence, shift, scale, learned) are always there. Evaluation asks for what it scores
+#: (:data:`EVAL_OUTPUTS`); the host tools (demo, notebooks) for all of them (the default).
+OPTIONAL_OUTPUTS = ("mi_centre", "mi_centre_robust", "response_map", "mental", "retina", "support", "mask")
+ALL_OUTPUTS = frozenset(OPTIONAL_OUTPUTS)
+BOX_ONLY = frozenset()
+EVAL_OUTPUTS = frozenset({"mi_centre", "mask"})  # TE from the MI centre, J / F from the object mask
+
+
+def as_outputs(outputs) -> frozenset:
+    """``outputs`` (None: all, or an iterable of :data:`OPTIONAL_OUTPUTS` names) as a frozenset."""
+    if outputs is None:
+        return ALL_OUTPUTS
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    got = frozenset(outputs)
+    unknown = sorted(got - ALL_OUTPUTS)
+    if unknown:
+        raise ValueError(f"unknown step outputs {unknown}; the optional outputs are {list(OPTIONAL_OUTPUTS)}")
+    return got
+
+
 class DRASiWTracker(NamedTuple):
     """A built tracker: pure ``init`` / ``step`` (jit-compiled) plus its static pieces."""
 
@@ -91,6 +117,7 @@ class DRASiWTracker(NamedTuple):
     step: Callable  # step(state, frame) -> (TrackerState, StepOutput)
     output: Callable  # output(state) -> StepOutput of the current memory (frame 0)
     jittable: bool  # False when the filter runs on the host (GrabCut, via pure_callback)
+    outputs: frozenset = ALL_OUTPUTS  # the optional StepOutput fields its step computes
 
 
 def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
@@ -196,9 +223,18 @@ def _weighted(score, weight: float):
     return jnp.where(score > 0, score * weight, score / weight)
 
 
+def build(config: TrackerConfig, retina: tuple, outputs=None) -> DRASiWTracker:
+    """Build (once per config, retina grid and ``outputs``) the tracker's pure, jit-compiled functions.
+
+    ``outputs``: which of :data:`OPTIONAL_OUTPUTS` the step computes (None: all of them); the
+    others are None in its StepOutput. The box, the state and every always-present field are the
+    same whatever is asked (tests/test_outputs.py).
+    """
+    return _build(config, tuple(int(v) for v in retina), as_outputs(outputs))
+
+
 @lru_cache(maxsize=32)
-def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
-    """Build (once per config and retina grid) the tracker's pure, jit-compiled functions."""
+def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTracker:
     h, w = retina
     R, s = config.radius, config.stride
     filt = config.make_filter()
@@ -250,45 +286,63 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         rm = ram.response_map(counters, bits, windows[stride], weights, config.threshold)
         return rm.counts, None
 
+    want = outputs
+    need_mask = "mask" in want or config.box_refit > 0  # the refit moves the box to the mask's extent
+    need_support = "support" in want or (two_class and need_mask)
+    need_mi_norm = "mental" in want or (not two_class and need_mask)
+    need_plain = "mi_centre" in want and config.centre != "robust"
+    need_robust = "mi_centre_robust" in want or ("mi_centre" in want and config.centre == "robust")
+    need_mi = need_mi_norm or need_plain or need_robust
+    need_retina = "retina" in want or (not two_class and need_mask)
+
     def describe(state, score, shift, retina_bits, factor, learned, confidence, votes):
+        """The StepOutput of a step; what was not asked for (``outputs``) is None and not computed."""
         cell = state.size / grid
-        mem = state.counters.obj if two_class else state.counters
-        mi = mental.as_plane(mental.mental_image(mem, mapping))  # [h, w]
-        c_plain = mental.centre_of_mass(mi)
-        c_rob = mental.robust_centre(mi)
         to_xy = lambda c: jnp.stack([state.pos[1] + c[1] * cell[1], state.pos[0] + c[0] * cell[0]])
         box = jnp.stack([state.pos[1], state.pos[0], state.size[1], state.size[0]])
         best = score.max().astype(jnp.float32) / num
-        plain_xy, robust_xy = to_xy(c_plain), to_xy(c_rob)
-        retina_plane = mental.as_plane(retina_bits.astype(jnp.float32))
-        mi_norm = mental.normalise(mi)
-        support = mental.support_image(votes, mapping)  # [h, w]
-        if two_class:  # the cells whose RAMs vote for the object, and / or whose colour is the target's
-            on = support > config.mask_threshold
-            if colour_planes is not None and config.mask_source != "support":
-                a, b = colour_planes
-                colour = 2 * retina_bits[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # posterior > 0.5
-                on = colour if config.mask_source == "colour" else on & colour
-        else:  # the retina bits on where the learned shape is (the papers' filters are foreground masks)
-            on = (retina_plane > 0) & (mi_norm > config.mask_threshold)
-        mask = cell_mask_of(on)
+        mi = mi_norm = plain_xy = robust_xy = retina_plane = support = mask = None
+        if need_mi:
+            mem = state.counters.obj if two_class else state.counters
+            mi = mental.as_plane(mental.mental_image(mem, mapping))  # [h, w]
+        if need_plain:
+            plain_xy = to_xy(mental.centre_of_mass(mi))
+        if need_robust:
+            robust_xy = to_xy(mental.robust_centre(mi))
+        if need_retina:
+            retina_plane = mental.as_plane(retina_bits.astype(jnp.float32))
+        if need_mi_norm:
+            mi_norm = mental.normalise(mi)
+        if need_support:
+            support = mental.support_image(votes, mapping)  # [h, w]
+        if need_mask:
+            if two_class:  # the cells whose RAMs vote for the object, and / or whose colour is the target's
+                on = support > config.mask_threshold
+                if colour_planes is not None and config.mask_source != "support":
+                    a, b = colour_planes
+                    colour = 2 * retina_bits[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # posterior > 0.5
+                    on = colour if config.mask_source == "colour" else on & colour
+            else:  # the retina bits on where the learned shape is (the papers' filters are foreground masks)
+                on = (retina_plane > 0) & (mi_norm > config.mask_threshold)
+            mask = cell_mask_of(on)
         if config.box_refit > 0:  # the reported box moves towards the extent of the object mask
             box = _refit(box, mask, cell, config.box_refit)
+        keep = lambda name, value: value if name in want else None
         return StepOutput(
             box=box,
             centre=box[:2] + box[2:] / 2,
-            mi_centre=robust_xy if config.centre == "robust" else plain_xy,
-            mi_centre_robust=robust_xy,
+            mi_centre=keep("mi_centre", robust_xy if config.centre == "robust" else plain_xy),
+            mi_centre_robust=keep("mi_centre_robust", robust_xy),
             response=best,
             confidence=confidence,
-            response_map=score.astype(jnp.float32) / num,
-            mental=mi_norm,
-            retina=retina_plane,
+            response_map=keep("response_map", score.astype(jnp.float32) / num),
+            mental=keep("mental", mi_norm),
+            retina=keep("retina", retina_plane),
             shift=shift,
             scale=factor,
             learned=learned,
-            support=support,
-            mask=mask,
+            support=keep("support", support),
+            mask=keep("mask", mask),
         )
 
     def window_votes(counters, table, win):
@@ -463,19 +517,20 @@ def build(config: TrackerConfig, retina: tuple) -> DRASiWTracker:
         out = jax.lax.cond(found, at_jump, lambda: out)
         return new, out
 
-    return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable)
+    return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable, outputs)
 
 
-def make_tracker(config: TrackerConfig, box) -> DRASiWTracker:
-    """The built tracker for a first box (its retina grid follows from ``config.max_cells``)."""
+def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
+    """The built tracker for a first box (its retina grid follows from ``config.max_cells``);
+    ``outputs`` as in :func:`build`."""
     box = as_box(box)
-    return build(config, config.retina_for(box[2:]))
+    return build(config, config.retina_for(box[2:]), outputs)
 
 
-def start(config: TrackerConfig, frame, box):
+def start(config: TrackerConfig, frame, box, outputs=None):
     """Validate the first frame and box, build the tracker and return ``(tracker, state)``."""
     frame = check_frame(frame)
     box = as_box(box)
     check_box_in_frame(box, frame.shape)
-    trk = make_tracker(config, box)
+    trk = make_tracker(config, box, outputs)
     return trk, trk.init(frame, box)
