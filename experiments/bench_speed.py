@@ -1,5 +1,9 @@
-"""Speed of the whole DRASiW tracker, the ``paper`` preset and the default: one compiled step and
-``track`` end to end on the built-in clip (frame generation included). Prints one JSON line.
+"""Speed of the whole DRASiW tracker, the ``paper`` preset and the default: one compiled step, and
+``track`` on the built-in clip decoded into memory, through the host loop (a step call a frame) and
+through the scan path (the clip as one ``lax.scan``), ``--repeats`` times interleaved, the best of each
+(fps by the one rule of :mod:`jwnn.timing`: frames stepped after the first / seconds stepping them,
+compile and decode apart; both paths give the same boxes, checked here). Prints one JSON line. The
+CPU may be shared: the figures are lower bounds, the ratios are measured in the same process.
 
 The paper preset runs on the papers' 70 x 70 retina (Gregor, n = 8, R = 10); the default on its own
 retina for the clip's first box (16 cells on the long side, several probes a frame).
@@ -21,11 +25,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from _timing import median_ms
+from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
 from jwnn.track import TrackerConfig, build, track
 
 
-def bench(cfg: TrackerConfig, clip, box, retina, reps: int) -> dict:
+def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dict:
     trk = build(cfg, retina)
     f0, f1 = clip.frame(0), jnp.asarray(clip.frame(1))
     t0 = time.perf_counter()
@@ -34,11 +39,19 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int) -> dict:
     compile_s = time.perf_counter() - t0
     state, _ = trk.step(state, f1)
     step_ms = median_ms(trk.step, state, f1, reps=reps)
-    res = track(clip, cfg, progress=False)
+    fps = {"host": [], "scan": []}
+    boxes = {}
+    for _ in range(repeats):  # interleaved: the shared CPU's load hits both alike
+        for path in ("host", "scan"):
+            res = track(clip, cfg, progress=False, keep_images=False, path=path)
+            fps[path].append(res.fps)
+            boxes[path] = res.boxes
+    host, scan = max(fps["host"]), max(fps["scan"])
     return {
         "retina": list(retina), "step_ms": step_ms, "step_fps": 1e3 / step_ms, "step_compile_s": compile_s,
-        "track_fps": res.end_to_end_fps,  # decoding (frame generation) + step, per frame
-        "track_tracker_fps": res.fps,  # inside the tracker only
+        "track_host_fps": host, "track_scan_fps": scan, "scan_over_host": scan / host,
+        "same_boxes": bool(np.array_equal(boxes["host"], boxes["scan"])),
+        "track_host_runs": [round(v, 1) for v in fps["host"]], "track_scan_runs": [round(v, 1) for v in fps["scan"]],
         "track_frames": len(clip), "track_retina": list(res.retina),
     }
 
@@ -46,13 +59,17 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved host / scan runs; the best of each")
     args = ap.parse_args()
-    clip = make_dough_clip(seed=0)
+    lazy = make_dough_clip(seed=0)
+    clip = Clip(lazy.name, lazy.load_all(), lazy.boxes, lazy.valid)  # in memory: the scan path can take it
     paper = TrackerConfig.paper()
     box70 = np.array([clip.first_box[0], clip.first_box[1], 70.0, 70.0])  # the paper's 70 x 70 retina
     default = TrackerConfig()
-    out = {"paper": bench(paper, clip, box70, (70, 70), args.reps),
-           "default": bench(default, clip, clip.first_box, default.retina_for(clip.first_box[2:]), args.reps)}
+    clip70 = Clip(clip.name, clip.frames, np.r_[box70[None], clip.boxes[1:]], clip.valid)
+    out = {"paper": bench(paper, clip70, box70, (70, 70), args.reps, args.repeats),
+           "default": bench(default, clip, clip.first_box, default.retina_for(clip.first_box[2:]), args.reps,
+                            args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
     rnd = lambda d: {k: (rnd(v) if isinstance(v, dict) else round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
     print(json.dumps(rnd(out)))

@@ -12,7 +12,7 @@ errors plus a validity mask ``[T]`` and skips invalid frames. A metric over zero
 - precision@20: share of valid frames with CE <= 20 px.
 - AUC: mean over ``t in {0, 0.05, ..., 1}`` of the share of valid frames with IoU > t; IoU is clipped
   to [0, 1], so a perfect track scores 20/21.
-- fps: frames / seconds spent inside the tracker.
+- fps: frames stepped after the first / seconds spent stepping them (:func:`jwnn.timing.fps`, the one rule).
 
 Masks (DAVIS, :func:`summarize_masks`): region similarity J (:func:`jaccard`, 1 when both masks are
 empty) and contour accuracy F (:func:`f_measure`: boundaries of :func:`boundary_map` matched within
@@ -25,6 +25,8 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
+
+from jwnn import timing
 
 AUC_THRESHOLDS = np.linspace(0.0, 1.0, 21)  # [21] IoU thresholds {0, 0.05, ..., 1}
 PRECISION_THRESHOLDS = np.arange(0.0, 51.0)  # [51] CE thresholds 0..50 px (OTB precision plot)
@@ -264,7 +266,7 @@ def _first_valid_box(g: np.ndarray, v: np.ndarray) -> np.ndarray:
     return g[int(np.argmax(v))]
 
 
-def _summary(ce, te, ov, v, k, n_frames, seconds) -> dict:
+def _summary(ce, te, ov, v, k, stepped, seconds) -> dict:
     out = {
         "frames": int(v.sum()),
         "ce": _mean(ce, v),
@@ -275,7 +277,7 @@ def _summary(ce, te, ov, v, k, n_frames, seconds) -> dict:
         "auc": auc(ov, v),
     }
     if seconds is not None:
-        out["fps"] = float(n_frames / seconds) if seconds > 0 else float("nan")
+        out["fps"] = timing.fps(stepped, seconds)
     return out
 
 
@@ -310,7 +312,8 @@ def summarize(
       mi_centres: optional ``[T, 2]`` mental-image centres of mass; when given, ``te`` and
         ``te_until_failure`` measure them against the truth centre, else they use CE. The
         frames counted by SR (and so by ``te_until_failure``) are always decided with CE.
-      seconds: time inside the tracker, a total or ``[T]`` per frame; gives ``fps = T / seconds``.
+      seconds: time spent stepping frames 1..T-1, a total or ``[T]`` per frame (entry 0, frame 0,
+        is not stepped and is ignored); gives ``fps`` by :func:`jwnn.timing.fps`.
       first_box: the box the tracker started from (sets k); default the first valid truth box.
 
     Returns keys ``frames`` (valid frames), ``ce``, ``te``, ``te_until_failure``, ``sr`` (counted
@@ -321,7 +324,8 @@ def summarize(
     ce = centre_error(p, g)
     te = ce if mi is None else point_error(mi, g)
     s = _seconds(seconds, g.shape[0])
-    return _summary(ce, te, iou(p, g), v, k, g.shape[0], None if s is None else float(np.sum(s)))
+    secs = None if s is None else float(s) if s.ndim == 0 else float(np.sum(s[1:]))
+    return _summary(ce, te, iou(p, g), v, k, g.shape[0] - 1, secs)
 
 
 def summarize_phases(
@@ -339,7 +343,8 @@ def summarize_phases(
 
     The SR threshold k comes from the box the whole track started from (the retina keeps its
     initial size), and SR restarts its "first failure" search at each phase start. ``seconds``
-    as a total gives every phase the overall fps; given per frame ``[T]`` it is summed per phase.
+    as a total gives every phase the overall fps; given per frame ``[T]`` it is summed over the
+    phase's stepped frames (frame 0 is not stepped).
     """
     p, g, v, mi = _inputs(pred_boxes, gt_boxes, valid, mi_centres)
     T = g.shape[0]
@@ -359,13 +364,14 @@ def summarize_phases(
         if name in out:
             raise ValueError(f"phase name {name!r} appears twice")
         sl = slice(a, b)
+        stepped = b - max(a, 1)
         if s is None:
             secs = None
         elif s.ndim == 0:
-            secs = float(s) * (b - a) / T  # same fps as overall
+            secs = float(s) * stepped / max(T - 1, 1)  # same fps as overall
         else:
-            secs = float(s[sl].sum())
-        out[name] = _summary(ce[sl], te[sl], ov[sl], v[sl], k, b - a, secs)
+            secs = float(s[max(a, 1):b].sum())
+        out[name] = _summary(ce[sl], te[sl], ov[sl], v[sl], k, stepped, secs)
     return out
 
 

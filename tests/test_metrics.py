@@ -74,7 +74,7 @@ def test_perfect_track():
     assert s["ce"] == 0 and s["te"] == 0 and s["te_until_failure"] == 0
     assert s["sr"] == 1.0 and s["precision20"] == 1.0
     assert s["auc"] == pytest.approx(20 / 21)
-    assert s["fps"] == pytest.approx(25.0)
+    assert s["fps"] == pytest.approx(49 / 2.0)  # frames stepped after the first / seconds (jwnn.timing)
 
 
 def test_sr_threshold_paper_value():

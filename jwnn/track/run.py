@@ -1,7 +1,7 @@
-"""Run the DRASiW tracker over a whole clip (host loop over frames, compiled step)."""
+"""Run the DRASiW tracker over a whole clip: one compiled ``lax.scan`` when its frames are in memory, a host
+loop over frames otherwise (:mod:`jwnn.track.engine` drives both)."""
 from __future__ import annotations
 
-import time
 from typing import NamedTuple
 
 import jax
@@ -11,19 +11,23 @@ from tqdm.auto import tqdm
 from jwnn.clips.clip import Clip
 from jwnn.errors import FrameError
 from jwnn.track.config import TrackerConfig
-from jwnn.track.tracker import StepOutput, start
+from jwnn.timing import Timing, now
+from jwnn.track import engine
+from jwnn.track.tracker import ALL_OUTPUTS, StepOutput, as_outputs
 
 
 class TrackResult(NamedTuple):
-    """Per-frame outputs of a tracked clip (numpy, frame axis first) plus timings."""
+    """Per-frame outputs of a tracked clip (numpy, frame axis first) plus timings (:mod:`jwnn.timing`)."""
 
-    outputs: StepOutput  # every field stacked over frames: box [T, 4], mental [T, h, w], ...
-    step_seconds: np.ndarray  # [T] time inside the tracker per frame (frame 0: init), decode excluded
+    outputs: StepOutput  # every field stacked over frames: box [T, 4], mental [T, h, w], ... ([T, 0]: not computed)
+    step_seconds: np.ndarray  # [T] time stepping each frame (frame 0: 0, it is not stepped; the scan
+    #                            path: its time shared equally by frames 1..T-1), compile and decode excluded
     decode_seconds: np.ndarray  # [T] time to read/decode each frame
-    compile_seconds: float  # first-call compilation of init + step (not in step_seconds)
+    compile_seconds: float  # building, initialising and compiling (not in step_seconds)
     config: TrackerConfig
     retina: tuple
     failure: dict | None = None  # {"frame": i, "error": message} when frame i could not be read
+    path: str = "host"  # "host" (a step call a frame) or "scan" (the clip as one lax.scan)
 
     @property
     def frames(self) -> int:
@@ -35,67 +39,119 @@ class TrackResult(NamedTuple):
         return self.outputs.box
 
     @property
+    def timing(self) -> Timing:
+        return Timing(self.frames, float(self.step_seconds[1:].sum()), self.compile_seconds,
+                      float(self.decode_seconds[1:].sum()), self.path)
+
+    @property
     def fps(self) -> float:
-        """Frames per second inside the tracker (decode and compilation excluded)."""
-        return float(len(self.step_seconds) / max(self.step_seconds.sum(), 1e-12))
+        """Frames stepped after the first / seconds stepping them (:func:`jwnn.timing.fps`)."""
+        return self.timing.fps
 
     @property
     def end_to_end_fps(self) -> float:
-        total = self.step_seconds.sum() + self.decode_seconds.sum()
-        return float(len(self.step_seconds) / max(total, 1e-12))
+        return self.timing.end_to_end_fps
 
 
 IMAGE_FIELDS = ("mental", "retina", "response_map", "support")
 
 
-def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True) -> TrackResult:
+def outputs_for(keep_images: bool = True, outputs=None) -> frozenset:
+    """The step outputs :func:`track` asks for: ``outputs`` when given, else all of them, less the
+    per-frame images (:data:`IMAGE_FIELDS`) with ``keep_images=False``."""
+    if outputs is not None:
+        return as_outputs(outputs)
+    return ALL_OUTPUTS if keep_images else ALL_OUTPUTS - frozenset(IMAGE_FIELDS)
+
+
+def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True, keep_images: bool = True,
+          outputs=None, path: str = "auto") -> TrackResult:
     """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
+
+    ``path``: ``"scan"`` runs frames 1..T-1 as one compiled ``lax.scan`` (no host round trip a frame;
+    the clip's frames must be one in-memory uint8 array ``[T, H, W, 3]`` and the filter jittable);
+    ``"host"`` steps a frame at a time (streams, video files, host filters); ``"auto"`` (default)
+    takes the scan when it can. Both give the same boxes bit for bit (:mod:`jwnn.track.engine`).
 
     A frame after frame 0 that cannot be read (:class:`~jwnn.errors.FrameError`) ends the track
     there: the result holds the frames before it and ``failure = {"frame": i, "error": ...}``.
-    ``keep_images=False`` drops the per-frame mental images, retinas and response maps (memory);
-    those fields are then empty arrays ``[T, 0]``.
+    ``keep_images=False`` drops the per-frame mental images, retinas, response maps and supports
+    (they are not computed; those fields are then empty arrays ``[T, 0]``); ``outputs`` names the
+    optional step outputs to compute instead (:data:`jwnn.track.tracker.OPTIONAL_OUTPUTS`).
     """
     config = config or TrackerConfig()
+    want = outputs_for(keep_images, outputs)
+    if path not in ("auto", "scan", "host"):
+        raise ValueError(f"path must be 'auto', 'scan' or 'host'; got {path!r}")
+    scannable = engine.in_memory(clip) and config.make_filter().jittable
+    if path == "scan" and not scannable:
+        raise ValueError(f"clip {clip.name!r}: the scan path needs in-memory uint8 frames [T, H, W, 3] and a "
+                         "jittable filter (GrabCut runs on the host); use path='host' or 'auto'")
+    if path == "scan" or (path == "auto" and scannable):
+        return _track_scan(clip, config, want)
+    return _track_host(clip, config, want, progress)
+
+
+def _track_scan(clip: Clip, config: TrackerConfig, want: frozenset) -> TrackResult:
+    r = engine.scan_clip(config, clip.frames, clip.first_box, want)
+    T = r.timing.frames
+    steps = np.r_[0.0, np.full(T - 1, r.timing.step_seconds / max(T - 1, 1))]
+    decode = np.r_[0.0, np.full(T - 1, r.timing.decode_seconds / max(T - 1, 1))]
+    return TrackResult(r.outputs, steps, decode, r.timing.compile_seconds, config, r.retina, None, "scan")
+
+
+def _track_host(clip: Clip, config: TrackerConfig, want: frozenset, progress: bool) -> TrackResult:
     n = len(clip)
-    t0 = time.perf_counter()
+    t0 = now()
     frame = clip.frame(0)
-    decode = [time.perf_counter() - t0]
-    tc = time.perf_counter()
-    trk, state = start(config, frame, clip.first_box)
-    first = trk.output(state)
-    jax.block_until_ready(first)
-    compile_s = time.perf_counter() - tc
-    keep = (lambda o: o) if keep_images else (lambda o: o._replace(**{f: None for f in IMAGE_FIELDS}))
-    outs = [keep(first)]  # device arrays; fetched to the host once, at the end
+    decode = [now() - t0]
+    run = engine.Stepper.start(config, frame, clip.first_box, want)
+    outs = [run.first]  # device arrays; fetched to the host once, at the end
     steps = [0.0]
     bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
     failure = None
     for i in bar:
-        t0 = time.perf_counter()
+        t0 = now()
         try:
             frame = clip.frame(i)
         except FrameError as e:
             failure = {"frame": i, "error": str(e)}
             break
-        decode.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        state, out = trk.step(state, frame)
-        out.box.block_until_ready()  # one executable: every output is ready with the box
-        dt = time.perf_counter() - t0
-        if i == 1:  # the first step compiles: count it as compilation, time a second call instead
-            compile_s += dt
-            t0 = time.perf_counter()
-            trk.step(state, frame)[1].box.block_until_ready()
-            dt = time.perf_counter() - t0
-        steps.append(dt)
-        outs.append(keep(out))
+        decode.append(now() - t0)
+        before = run.step_seconds
+        outs.append(run.step(frame))
+        steps.append(run.step_seconds - before)
     bar.close()
-    n = len(steps)
-    steps[0] = steps[1] if n > 1 else 0.0  # init costs about one step
-    host = jax.device_get(outs)
-    stacked = StepOutput(*[np.zeros((n, 0), np.float32) if f[0] is None else np.stack(f) for f in zip(*host)])
-    return TrackResult(stacked, np.array(steps), np.array(decode), compile_s, config, trk.retina, failure)
+    stacked = engine.stack_outputs(engine.fetch(outs))
+    return TrackResult(stacked, np.array(steps), np.array(decode), run.compile_seconds, config, run.trk.retina,
+                       failure, "host")
+
+
+def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_images: bool = False) -> list[TrackResult]:
+    """Track in-memory clips of one frame size, length and retina grid as one vmapped scan
+    (:func:`jwnn.track.engine.scan_clips`); each result equals the clip tracked alone. The batch's
+    stepping time is shared equally by its clips (``step_seconds``)."""
+    config = config or TrackerConfig()
+    clips = list(clips)
+    if not clips:
+        return []
+    bad = [c.name for c in clips if not engine.in_memory(c)]
+    if bad:
+        raise ValueError(f"track_batch takes clips with in-memory uint8 frames [T, H, W, 3]; not: {bad}")
+    shapes = {c.frames.shape for c in clips}
+    if len(shapes) != 1:
+        raise ValueError(f"track_batch takes clips of one frame size and length; got {sorted(shapes)}")
+    want = outputs_for(keep_images, outputs)
+    r = engine.scan_clips(config, np.stack([c.frames for c in clips]), np.stack([c.first_box for c in clips]), want)
+    B, T = len(clips), r.timing.frames
+    share = r.timing.step_seconds / max(B * (T - 1), 1)
+    dec = r.timing.decode_seconds / max(B * (T - 1), 1)
+    out = []
+    for k in range(B):
+        o = jax.tree.map(lambda a: a[k], r.outputs)
+        out.append(TrackResult(o, np.r_[0.0, np.full(T - 1, share)], np.r_[0.0, np.full(T - 1, dec)],
+                               r.timing.compile_seconds, config, r.retina, None, "scan"))
+    return out
 
 
 def summarize(result: TrackResult, clip: Clip) -> dict:

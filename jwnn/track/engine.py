@@ -1,0 +1,196 @@
+"""The one way from frames to the compiled DRASiW step: on the host a frame at a time, or a whole clip
+(or a batch of clips) as one compiled ``lax.scan``.
+
+- :class:`Stepper`: one clip driven from the host, one step call a frame (streams, video files,
+  cameras, host filters such as GrabCut, the follower that crops each frame from the last output).
+  It compiles the step before the first frame, so every :meth:`Stepper.step` is timed without
+  compilation, and keeps the :class:`~jwnn.timing.Timing` of the clip.
+- :func:`scan_clip`: frames already in memory ``[T, H, W, 3]``, the whole clip as one ``lax.scan``
+  over the step: no host round trip a frame; the same boxes bit for bit as the host loop
+  (tests/test_engine.py).
+- :func:`scan_clips`: ``B`` clips of one frame size, length and retina grid, the scan ``vmap``-ed over
+  the clip axis: the same boxes as each clip alone.
+
+Compiled scans are cached per built tracker and frame shape; compile time is measured apart (AOT
+``lower().compile()``), decode time (the copy of the frames to the device) apart, and fps follows
+the one rule of :mod:`jwnn.timing`.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from jwnn import timing
+from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
+
+
+def fetch(out):
+    """A device pytree (a StepOutput, stacked or not) as numpy arrays (None fields stay None)."""
+    return jax.device_get(out)
+
+
+def stack_outputs(outs: list) -> StepOutput:
+    """Per-frame host StepOutputs as one StepOutput, frame axis first; a field that was not computed
+    (None) becomes an empty ``[T, 0]`` array, so every field has T rows."""
+    n = len(outs)
+    return StepOutput(*[np.zeros((n, 0), np.float32) if f[0] is None else np.stack(f) for f in zip(*outs)])
+
+
+def join_first(first: StepOutput, rest: StepOutput, n: int) -> StepOutput:
+    """Frame 0's host output ``first`` and the stacked outputs ``rest`` of frames 1..n-1, as one
+    StepOutput of ``n`` rows (empty ``[n, 0]`` for fields not computed)."""
+    def cat(a, b):
+        if a is None:
+            return np.zeros((n, 0), np.float32)
+        return np.concatenate([np.asarray(a)[None], np.asarray(b)], 0)
+    return StepOutput(*[cat(a, b) for a, b in zip(first, rest)])
+
+
+# ----------------------------------------------------------------------------- host, a frame at a time
+class Stepper:
+    """One clip's compiled step driven from the host, frame by frame.
+
+    ``Stepper.start(config, frame, box)`` builds the tracker, initialises it on frame 0 and compiles
+    the step (one pure call on frame 0, discarded), all counted as ``compile_seconds``; then each
+    :meth:`step` is one compiled call, timed, waiting for its box. ``first`` is frame 0's output,
+    ``last`` the latest one (device arrays).
+    """
+
+    def __init__(self, trk: DRASiWTracker, state, compile_seconds: float):
+        self.trk, self.state = trk, state
+        self.first = self.last = trk.output(state)
+        self.compile_seconds = compile_seconds
+        self.step_seconds = 0.0
+        self.decode_seconds = 0.0
+        self.frames = 1
+
+    @classmethod
+    def start(cls, config, frame, box, outputs=None) -> "Stepper":
+        t0 = timing.now()
+        trk, state = start(config, frame, box, outputs)
+        jax.block_until_ready(trk.output(state))
+        jax.block_until_ready(trk.step(state, np.asarray(frame)))  # compile now (pure: nothing changes)
+        return cls(trk, state, timing.now() - t0)
+
+    def step(self, frame) -> StepOutput:
+        """Step on ``frame``; returns the (device) StepOutput, its box ready."""
+        t0 = timing.now()
+        self.state, out = self.trk.step(self.state, frame)
+        out.box.block_until_ready()  # one executable: every output is ready with the box
+        self.step_seconds += timing.now() - t0
+        self.frames += 1
+        self.last = out
+        return out
+
+    def add_decode(self, seconds: float) -> None:
+        self.decode_seconds += float(seconds)
+
+    @property
+    def timing(self) -> timing.Timing:
+        return timing.Timing(self.frames, self.step_seconds, self.compile_seconds, self.decode_seconds, "host")
+
+
+# ----------------------------------------------------------------------------- a whole clip as one scan
+_SCANS: dict = {}
+
+
+def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
+    """``(executable, compile seconds)`` of the scan over ``frames`` (cached per tracker, shapes)."""
+    key = (trk, frames.shape, frames.dtype.str, batched)
+    if key in _SCANS:
+        return _SCANS[key], 0.0
+    t0 = timing.now()
+
+    def run(s, fs):
+        return jax.lax.scan(trk.step, s, fs)
+
+    fn = jax.vmap(run) if batched else run
+    exe = jax.jit(fn).lower(state, frames).compile()
+    if len(_SCANS) >= 16:
+        _SCANS.pop(next(iter(_SCANS)))
+    _SCANS[key] = exe
+    return exe, timing.now() - t0
+
+
+def _check_frames(frames, ndim: int) -> np.ndarray:
+    f = np.asarray(frames)
+    if f.ndim != ndim or f.shape[-1] != 3 or f.dtype != np.uint8:
+        what = "[T, H, W, 3]" if ndim == 4 else "[B, T, H, W, 3]"
+        raise ValueError(f"the scan path takes uint8 RGB frames {what}; got {f.dtype} {f.shape}")
+    if f.shape[ndim - 4] < 1:
+        raise ValueError("the scan path needs at least one frame")
+    return f
+
+
+class ScanRun(NamedTuple):
+    """What :func:`scan_clip` / :func:`scan_clips` return (numpy)."""
+
+    outputs: StepOutput  # every field [T, ...] ([B, T, ...] batched); frame 0 is the initial output
+    state: object  # the last TrackerState (device)
+    timing: timing.Timing  # batched: the whole batch (clips = B)
+    retina: tuple
+
+
+def scan_clip(config, frames, box, outputs=None) -> ScanRun:
+    """Track frames ``[T, H, W, 3]`` from ``box`` on frame 0, frames 1..T-1 as one ``lax.scan``."""
+    frames = _check_frames(frames, 4)
+    T = frames.shape[0]
+    t0 = timing.now()
+    trk, state = start(config, frames[0], box, outputs)
+    first = trk.output(state)
+    jax.block_until_ready(first)
+    compile_s = timing.now() - t0
+    t0 = timing.now()
+    rest = jax.device_put(frames[1:])
+    rest.block_until_ready()
+    decode_s = timing.now() - t0
+    exe, c = _compiled_scan(trk, state, rest, False)
+    t0 = timing.now()
+    state, outs = exe(state, rest)
+    outs = jax.block_until_ready(outs)
+    step_s = timing.now() - t0
+    out = join_first(fetch(first), fetch(outs), T)
+    return ScanRun(out, state, timing.Timing(T, step_s, compile_s + c, decode_s, "scan"), trk.retina)
+
+
+def scan_clips(config, frames, boxes, outputs=None) -> ScanRun:
+    """``B`` clips ``[B, T, H, W, 3]`` from ``boxes [B, 4]``: the scan ``vmap``-ed over clips.
+
+    The clips share one compiled step: their first boxes must give the same retina grid
+    (``config.retina_for``); each is tracked exactly as alone."""
+    frames = _check_frames(frames, 5)
+    B, T = frames.shape[:2]
+    boxes = np.asarray(boxes, np.float32).reshape(B, 4)
+    grids = {config.retina_for(b[2:]) for b in boxes.astype(np.float64)}
+    if len(grids) != 1:
+        raise ValueError(f"scan_clips batches clips of one retina grid; these first boxes give {sorted(grids)} "
+                         "(track them apart, or group them by grid: jwnn.evaluate.batch.plan_groups)")
+    t0 = timing.now()
+    trk = build(config, grids.pop(), outputs)
+    init = jax.jit(jax.vmap(lambda f, b: (lambda s: (s, trk.output(s)))(trk.init(f, b))))
+    state, first = init(frames[:, 0], boxes)
+    jax.block_until_ready(first)
+    compile_s = timing.now() - t0
+    t0 = timing.now()
+    rest = jax.device_put(frames[:, 1:])
+    rest.block_until_ready()
+    decode_s = timing.now() - t0
+    exe, c = _compiled_scan(trk, state, rest, True)
+    t0 = timing.now()
+    state, outs = exe(state, rest)
+    outs = jax.block_until_ready(outs)
+    step_s = timing.now() - t0
+    first, outs = fetch(first), fetch(outs)
+    per_clip = [join_first(jax.tree.map(lambda a: a[k], first), jax.tree.map(lambda a: a[k], outs), T)
+                for k in range(B)]
+    stacked = StepOutput(*[np.stack(f) for f in zip(*per_clip)])
+    return ScanRun(stacked, state, timing.Timing(T, step_s, compile_s + c, decode_s, "scan", B),
+                   trk.retina)
+
+
+def in_memory(clip) -> bool:
+    """True when ``clip``'s frames are one uint8 array ``[T, H, W, 3]`` (the scan path can take them)."""
+    f = clip.frames
+    return isinstance(f, np.ndarray) and f.ndim == 4 and f.shape[-1] == 3 and f.dtype == np.uint8

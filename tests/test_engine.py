@@ -1,0 +1,102 @@
+"""The driver (jwnn.track.engine): the whole clip as one lax.scan gives the host loop's boxes bit for
+bit (paper and default), a vmapped batch gives each clip's boxes alone, and every fps follows the one
+timing rule (jwnn.timing) on a fake timer."""
+import jax
+import numpy as np
+import pytest
+
+from jwnn import metrics, timing
+from jwnn.clips import make_dough_clip
+from jwnn.clips.clip import Clip
+from jwnn.track import TrackerConfig, engine, track, track_batch
+from test_default_tracker import GOLDEN, _digest
+from test_tracker import SMALL, blob_clip
+
+PAPER = TrackerConfig.paper(**SMALL)
+DEFAULT = TrackerConfig(radius=3, max_cells=10)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT, TrackerConfig.paper(), TrackerConfig()],
+                         ids=["paper-small", "default-small", "paper", "default"])
+def test_scan_gives_the_host_loops_boxes_bit_for_bit(cfg):
+    clip = blob_clip(T=10, seed=5)
+    host = track(clip, cfg, progress=False, path="host")
+    scan = track(clip, cfg, progress=False, path="scan")
+    assert host.path == "host" and scan.path == "scan"
+    assert np.array_equal(host.boxes, scan.boxes)
+    for f, a, b in zip(host.outputs._fields, host.outputs, scan.outputs):
+        if f == "support":  # a float sum over RAMs the scan's fusion may order otherwise (last bit)
+            assert np.allclose(a, b, rtol=1e-6, atol=1e-6)
+        else:  # the response maps, the memory's image, the mask: bit for bit
+            assert np.array_equal(a, b), f
+    auto = track(clip, cfg, progress=False, keep_images=False)
+    assert auto.path == "scan" and np.array_equal(auto.boxes, host.boxes) and auto.outputs.mental.shape == (10, 0)
+
+
+def test_scan_reproduces_the_paper_golden_on_the_dough_clip():
+    lazy = make_dough_clip(seed=0, n_frames=80)
+    clip = Clip(lazy.name, lazy.load_all(), lazy.boxes, lazy.valid)
+    res = track(clip, TrackerConfig.paper(), progress=False, keep_images=False)
+    assert res.path == "scan" and _digest(res.boxes) == GOLDEN["dough"]
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+def test_vmapped_batch_equals_each_clip_alone(cfg):
+    clips = [blob_clip(T=8, seed=s) for s in range(3)]
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
+    batch = track_batch(clips, cfg)
+    for a, b in zip(alone, batch):
+        assert np.array_equal(a.boxes, b.boxes)
+        assert np.array_equal(a.outputs.mi_centre, b.outputs.mi_centre)
+        assert np.array_equal(a.outputs.mask, b.outputs.mask)
+
+
+def test_batch_and_scan_refuse_what_they_cannot_take():
+    clips = [blob_clip(T=8, seed=0), blob_clip(T=6, seed=1)]
+    with pytest.raises(ValueError, match="one frame size and length"):
+        track_batch(clips, PAPER)
+    lazy = make_dough_clip(seed=0, n_frames=30)
+    with pytest.raises(ValueError, match="in-memory uint8 frames"):
+        track(lazy, PAPER, path="scan")
+    with pytest.raises(ValueError, match="one retina grid"):
+        engine.scan_clips(PAPER, np.zeros((2, 3, 64, 80, 3), np.uint8), [[10, 10, 12, 12], [10, 10, 12, 30]])
+
+
+class FakeClock:
+    """Each reading advances the time by ``tick`` seconds."""
+
+    def __init__(self, tick=0.5):
+        self.t, self.tick = 0.0, tick
+
+    def __call__(self):
+        self.t += self.tick
+        return self.t
+
+
+def test_the_timing_rule():
+    assert timing.fps(9, 3.0) == 3.0
+    assert np.isnan(timing.fps(0, 1.0)) and np.isnan(timing.fps(5, 0.0))
+    assert timing.per_frame_fps([100.0, 1.0, 1.0, 2.0]) == 3 / 4.0  # frame 0 (init) is ignored
+    t = timing.Timing(frames=11, step_seconds=2.0, compile_seconds=9.0, decode_seconds=3.0, clips=2)
+    assert t.stepped == 20 and t.fps == 10.0 and t.end_to_end_fps == 4.0
+    rec = t.record()
+    assert rec["fps"] == 10.0 and rec["compile_seconds"] == 9.0 and rec["frames_stepped"] == 20
+    assert timing.code_version().startswith("jwnn ")
+    gt = np.tile([10.0, 10.0, 5.0, 5.0], (5, 1))
+    assert metrics.summarize(gt, gt, seconds=[7.0, 1, 1, 1, 1])["fps"] == 1.0
+    assert metrics.summarize(gt, gt, seconds=2.0)["fps"] == 2.0
+
+
+def test_host_driver_times_steps_apart_from_compile_and_decode(monkeypatch):
+    clip = blob_clip(T=6, seed=2)
+    track(clip, PAPER, progress=False, path="host")  # compiled before the fake clock
+    clock = FakeClock(0.5)
+    monkeypatch.setattr(timing, "_clock", clock)
+    res = track(clip, PAPER, progress=False, path="host")
+    # each frame read takes one tick, each step one tick: 5 stepped frames over 5 * 0.5 s
+    assert res.step_seconds[0] == 0.0 and np.allclose(res.step_seconds[1:], 0.5)
+    assert np.allclose(res.decode_seconds, 0.5)
+    assert res.fps == pytest.approx(5 / 2.5) and res.compile_seconds == pytest.approx(0.5)
+    assert res.end_to_end_fps == pytest.approx(5 / 5.0)
+    scan = track(clip, PAPER, progress=False, path="scan")  # the scan: one tick over the 5 steps
+    assert scan.fps == pytest.approx(5 / 0.5) and scan.timing.path == "scan"
