@@ -1,4 +1,5 @@
-"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone; 4 fake devices vs 1.
+"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone (the scan path and the lane
+scheduler); 4 fake devices vs 1.
 
     python experiments/bench_batch.py [--clips ../shared/clips] [--n-clips 16] [--frames 40]
 
@@ -7,9 +8,12 @@ fewer; the generated dough clip when the folder is absent) are decoded into memo
 tracking is timed. All runs use the default TrackerConfig and one common retina grid (the median of
 the clips' own grids), so they share one compiled step:
 
+- scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
+  as one ``lax.scan`` (``jwnn.track.engine.scan_clip``) vs all of them as the scan vmapped over clips
+  (``scan_clips``), total frames/s, and whether every batched box equals the clip's box alone;
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
-  (both ``--repeats`` times, interleaved, the best of each reported);
+  (all ``--repeats`` times, interleaved, the best of each reported; fps by :mod:`jwnn.timing`);
 - devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
   on 4 devices and on 1 and compares every box and MI centre.
 
@@ -64,7 +68,41 @@ def alone_fps(clips, config, grid, repeats=1):
             np.asarray(o.box)  # the host needs each box, as in the harness
         seconds += time.perf_counter() - t0
         frames += len(c) - 1
-    return frames / seconds
+    from jwnn import timing
+
+    return timing.fps(frames, seconds)
+
+
+def padded(clips):
+    """``[B, T, H, W, 3]`` frames edge-padded to the largest size, ``[B, 4]`` first boxes, ``[B, 2]`` real sizes."""
+    from jwnn.evaluate.batch import pad_into
+
+    H = max(c.frame_shape[0] for c in clips)
+    W = max(c.frame_shape[1] for c in clips)
+    T = min(len(c) for c in clips)
+    out = np.zeros((len(clips), T, H, W, 3), np.uint8)
+    for k, c in enumerate(clips):
+        for t in range(T):
+            pad_into(out[k, t], c.frames[t])
+    return out, np.stack([c.first_box for c in clips]), np.array([c.frame_shape for c in clips], np.float32)
+
+
+def scan_runs(clips, config, grid, repeats):
+    """Best total frames/s of one clip alone and of all of them batched, both through the scan path,
+    and whether the batched boxes equal each clip's alone."""
+    from jwnn.track import engine
+    from jwnn.track.tracker import BOX_ONLY
+
+    frames, boxes, hw = padded(clips)
+    one, many = [], []
+    for _ in range(repeats):
+        a = engine.scan_clip(config, frames[0], boxes[0], BOX_ONLY, grid, hw[0])
+        b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw)
+        one.append(a.timing.fps)
+        many.append(b.timing.fps)
+    same = all(np.array_equal(engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k]).outputs.box,
+                              b.outputs.box[k]) for k in range(min(len(clips), 4)))
+    return max(one), max(many), same, one, many
 
 
 def batch_run(clips, config, grid, devices=None):
@@ -73,7 +111,9 @@ def batch_run(clips, config, grid, devices=None):
     groups = batch.plan_groups(clips, config, grid=grid)
     res = batch.run_groups(clips, groups, devices=devices, progress=False)
     g = groups[0]
-    return res, g.frames / g.step_seconds, g
+    from jwnn import timing
+
+    return res, timing.fps(g.frames, g.step_seconds), g
 
 
 def devices_check(args) -> dict:
@@ -114,6 +154,7 @@ def main():
     import jax
 
     config, clips, grid = setup(args)
+    scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats)
     alone, batched = [], []
     for _ in range(args.repeats):  # interleaved; the best of each (the CPU is shared)
         alone.append(alone_fps(clips[: args.alone_clips], config, grid))
@@ -129,7 +170,11 @@ def main():
     print(json.dumps({
         "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
         "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
-        "devices": jax.device_count(), "fps_one_clip_alone": round(fps_alone, 1),
+        "devices": jax.device_count(),
+        "scan_fps_one_clip": round(scan_one, 1), "scan_fps_batch_total": round(scan_many, 1),
+        "scan_ratio": round(scan_many / scan_one, 3), "scan_batch_equals_alone": scan_same,
+        "scan_one_runs": [round(v, 1) for v in one_runs], "scan_batch_runs": [round(v, 1) for v in many_runs],
+        "fps_one_clip_alone": round(fps_alone, 1),
         "fps_batch_total": round(fps_batch, 1), "ratio": round(fps_batch / fps_alone, 3),
         "fps_alone_runs": [round(v, 1) for v in alone], "fps_batch_runs": [round(v, 1) for v in batched],
         "four_devices": dev,

@@ -100,3 +100,20 @@ def test_host_driver_times_steps_apart_from_compile_and_decode(monkeypatch):
     assert res.end_to_end_fps == pytest.approx(5 / 5.0)
     scan = track(clip, PAPER, progress=False, path="scan")  # the scan: one tick over the 5 steps
     assert scan.fps == pytest.approx(5 / 0.5) and scan.timing.path == "scan"
+
+
+def test_padded_clips_of_other_sizes_batch_on_one_grid_as_alone():
+    from jwnn.evaluate.batch import pad_into
+
+    a, b = blob_clip(T=6, seed=0), blob_clip(T=6, H=56, W=70, seed=1)
+    frames = np.zeros((2, 6, 64, 80, 3), np.uint8)
+    for k, c in enumerate((a, b)):
+        for t in range(6):
+            pad_into(frames[k, t], c.frames[t])
+    hw = np.array([a.frame_shape, b.frame_shape], np.float32)
+    boxes = np.stack([a.first_box, b.first_box])
+    both = engine.scan_clips(PAPER, frames, boxes, grid=(10, 10), frame_hw=hw)
+    for k, c in enumerate((a, b)):
+        alone = engine.scan_clip(PAPER, c.frames, c.first_box, grid=(10, 10))
+        assert np.array_equal(both.outputs.box[k], alone.outputs.box)
+    assert both.timing.clips == 2 and both.timing.stepped == 10

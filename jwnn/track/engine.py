@@ -133,61 +133,78 @@ class ScanRun(NamedTuple):
     retina: tuple
 
 
-def scan_clip(config, frames, box, outputs=None) -> ScanRun:
-    """Track frames ``[T, H, W, 3]`` from ``box`` on frame 0, frames 1..T-1 as one ``lax.scan``."""
+def _tracker_for(config, boxes, grid, outputs) -> DRASiWTracker:
+    if grid is None:
+        grids = {config.retina_for(b[2:]) for b in np.asarray(boxes, np.float64).reshape(-1, 4)}
+        if len(grids) != 1:
+            raise ValueError(f"scan_clips batches clips of one retina grid; these first boxes give {sorted(grids)} "
+                             "(pass grid=(h, w), or group them by grid: jwnn.evaluate.batch.plan_groups)")
+        grid = grids.pop()
+    return build(config, tuple(grid), outputs)
+
+
+def _scan(trk, state, first, rest_frames, T, clips, compile_s) -> tuple:
+    t0 = timing.now()
+    rest = jax.device_put(rest_frames)
+    rest.block_until_ready()
+    decode_s = timing.now() - t0
+    exe, c = _compiled_scan(trk, state, rest, rest.ndim == 5)
+    t0 = timing.now()
+    state, outs = exe(state, rest)
+    outs = jax.block_until_ready(outs)
+    step_s = timing.now() - t0
+    return state, fetch(first), fetch(outs), timing.Timing(T, step_s, compile_s + c, decode_s, "scan", clips)
+
+
+def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> ScanRun:
+    """Track frames ``[T, H, W, 3]`` from ``box`` on frame 0, frames 1..T-1 as one ``lax.scan``.
+
+    ``grid``: the retina grid (default ``config.retina_for(box)``); ``frame_hw``: the real frame
+    size when the frames are padded (:func:`jwnn.evaluate.batch.pad_into`)."""
     frames = _check_frames(frames, 4)
     T = frames.shape[0]
     t0 = timing.now()
-    trk, state = start(config, frames[0], box, outputs)
+    if grid is None:
+        trk, state = start(config, frames[0], box, outputs)
+    else:
+        trk = build(config, tuple(grid), outputs)
+        state = trk.init(frames[0], np.asarray(box, np.float32), frame_hw)
     first = trk.output(state)
     jax.block_until_ready(first)
-    compile_s = timing.now() - t0
-    t0 = timing.now()
-    rest = jax.device_put(frames[1:])
-    rest.block_until_ready()
-    decode_s = timing.now() - t0
-    exe, c = _compiled_scan(trk, state, rest, False)
-    t0 = timing.now()
-    state, outs = exe(state, rest)
-    outs = jax.block_until_ready(outs)
-    step_s = timing.now() - t0
-    out = join_first(fetch(first), fetch(outs), T)
-    return ScanRun(out, state, timing.Timing(T, step_s, compile_s + c, decode_s, "scan"), trk.retina)
+    state, first, outs, t = _scan(trk, state, first, frames[1:], T, 1, timing.now() - t0)
+    return ScanRun(join_first(first, outs, T), state, t, trk.retina)
 
 
-def scan_clips(config, frames, boxes, outputs=None) -> ScanRun:
+def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None) -> ScanRun:
     """``B`` clips ``[B, T, H, W, 3]`` from ``boxes [B, 4]``: the scan ``vmap``-ed over clips.
 
     The clips share one compiled step: their first boxes must give the same retina grid
-    (``config.retina_for``); each is tracked exactly as alone."""
+    (``config.retina_for``) unless ``grid`` is given (each clip's cells are then its box / grid, as in
+    :mod:`jwnn.evaluate.batch`); ``frame_hw [B, 2]``: each clip's real frame size when the frames
+    are padded to one size. Each clip is tracked exactly as alone on the same grid."""
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
     boxes = np.asarray(boxes, np.float32).reshape(B, 4)
-    grids = {config.retina_for(b[2:]) for b in boxes.astype(np.float64)}
-    if len(grids) != 1:
-        raise ValueError(f"scan_clips batches clips of one retina grid; these first boxes give {sorted(grids)} "
-                         "(track them apart, or group them by grid: jwnn.evaluate.batch.plan_groups)")
+    hw = np.tile(np.float32(frames.shape[2:4]), (B, 1)) if frame_hw is None else np.asarray(frame_hw, np.float32)
     t0 = timing.now()
-    trk = build(config, grids.pop(), outputs)
-    init = jax.jit(jax.vmap(lambda f, b: (lambda s: (s, trk.output(s)))(trk.init(f, b))))
-    state, first = init(frames[:, 0], boxes)
+    trk = _tracker_for(config, boxes, grid, outputs)
+    state, first = _vinit(trk)(frames[:, 0], boxes, hw)
     jax.block_until_ready(first)
-    compile_s = timing.now() - t0
-    t0 = timing.now()
-    rest = jax.device_put(frames[:, 1:])
-    rest.block_until_ready()
-    decode_s = timing.now() - t0
-    exe, c = _compiled_scan(trk, state, rest, True)
-    t0 = timing.now()
-    state, outs = exe(state, rest)
-    outs = jax.block_until_ready(outs)
-    step_s = timing.now() - t0
-    first, outs = fetch(first), fetch(outs)
+    state, first, outs, t = _scan(trk, state, first, frames[:, 1:], T, B, timing.now() - t0)
     per_clip = [join_first(jax.tree.map(lambda a: a[k], first), jax.tree.map(lambda a: a[k], outs), T)
                 for k in range(B)]
     stacked = StepOutput(*[np.stack(f) for f in zip(*per_clip)])
-    return ScanRun(stacked, state, timing.Timing(T, step_s, compile_s + c, decode_s, "scan", B),
-                   trk.retina)
+    return ScanRun(stacked, state, t, trk.retina)
+
+
+_VINITS: dict = {}
+
+
+def _vinit(trk):
+    """``vmap``-ed ``init`` + frame 0's output of a built tracker (cached)."""
+    if trk not in _VINITS:
+        _VINITS[trk] = jax.jit(jax.vmap(lambda f, b, hw: (lambda s: (s, trk.output(s)))(trk.init(f, b, hw))))
+    return _VINITS[trk]
 
 
 def in_memory(clip) -> bool:
