@@ -173,34 +173,37 @@ class OpenCVAdapter:
 
 
 class DrasiwAdapter:
-    """The DRASiW tracker (:mod:`jwnn.track`) as an ``init`` / ``update`` object.
+    """The DRASiW tracker (:mod:`jwnn.track`) as an ``init`` / ``update`` object, a client of the
+    driver's :class:`~jwnn.track.engine.Stepper`.
 
-    ``init`` builds (cached per config and retina grid), initialises and compiles the step by
-    calling it once on the first frame and discarding the result (the step is pure, so this
-    changes nothing); ``update`` then never compiles. ``last`` holds the last StepOutput (numpy),
-    ``mi_centre`` its mental-image centre (TE).
+    ``init`` builds (cached per config and retina grid), initialises and compiles the step
+    (:meth:`Stepper.start`); ``update`` then never compiles. The step computes what the harness
+    scores (``outputs``, default :data:`~jwnn.track.tracker.EVAL_OUTPUTS`: the box, the MI centre
+    and the object mask). ``last`` holds the last StepOutput (numpy), ``mi_centre`` its
+    mental-image centre (TE).
     """
 
-    def __init__(self, config=None, name: str = "drasiw"):
+    def __init__(self, config=None, name: str = "drasiw", outputs=None):
         from jwnn.track import TrackerConfig
+        from jwnn.track.tracker import EVAL_OUTPUTS
 
         self.config = config or TrackerConfig()
         self.name = name
-        self._trk = self._state = None
+        self.outputs = EVAL_OUTPUTS if outputs is None else outputs
+        self._run = None
         self.last = None
 
     def init(self, frame, box) -> None:
         import jax
 
-        from jwnn.track import start
+        from jwnn.track.engine import Stepper
 
-        self._trk, self._state = start(self.config, frame, box)
-        self.last = jax.tree_util.tree_map(np.asarray, self._trk.output(self._state))
-        jax.block_until_ready(self._trk.step(self._state, np.asarray(frame)))  # compile now
+        self._run = Stepper.start(self.config, frame, box, self.outputs)
+        self.last = jax.device_get(self._run.first)
 
     @property
     def retina(self):
-        return None if self._trk is None else self._trk.retina
+        return None if self._run is None else self._run.trk.retina
 
     @property
     def mi_centre(self) -> np.ndarray:
@@ -214,10 +217,9 @@ class DrasiwAdapter:
     def update(self, frame) -> np.ndarray:
         import jax
 
-        if self._trk is None:
+        if self._run is None:
             raise RuntimeError(f"{self.name}: update() before init()")
-        self._state, out = self._trk.step(self._state, check_frame(frame))
-        self.last = jax.tree_util.tree_map(np.asarray, out)
+        self.last = jax.device_get(self._run.step(check_frame(frame)))
         return np.asarray(self.last.box, dtype=np.float64)
 
 

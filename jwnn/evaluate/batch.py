@@ -27,7 +27,8 @@ into the shared output folder, which the report then gathers.
 
 Frames of all clips are decoded once per time step (in threads, one step ahead) and shared by every
 group, so a sweep over K settings decodes each frame once. Timing: a group's step time is shared
-equally by its active clips; a clip's ``fps`` = frames / its share (compilation excluded).
+equally by its active clips; a clip's ``fps`` = frames stepped after the first / its share
+(:mod:`jwnn.timing`; compilation and decoding apart).
 """
 from __future__ import annotations
 
@@ -45,6 +46,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
 from jwnn.clips import Clip
+from jwnn.timing import Timing
 from jwnn.track import TrackerConfig, build
 from jwnn.track import mask as track_mask
 
@@ -437,13 +439,11 @@ def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray
     masks = None if r.cells is None else track_mask.for_clip(r.cells, r.boxes, clip)
     m = clip_metrics(r.boxes, clip, r.mi_centres, masks)
     per_frame = m.pop("per_frame")
-    T = len(clip)
-    fps = (T - 1) / r.seconds if T > 1 and r.seconds > 0 else float("nan")
-    m["fps"] = fps
+    t = Timing(len(clip), r.seconds, group.compile_seconds, 0.0, "batch").record()
+    t["compile_seconds_of"] = "the group"  # one compilation shared by the group's clips
+    m["fps"] = t["fps"]
     cell = (float(clip.first_box[3]) / group.retina[0], float(clip.first_box[2]) / group.retina[1])
-    rec = {"mode": "batch", "sr_radius": SR_RADIUS, "metrics": m,
-           "timing": {"fps": fps, "track_seconds": r.seconds,
-                      "group_compile_seconds": group.compile_seconds},
+    rec = {"mode": "batch", "sr_radius": SR_RADIUS, "metrics": m, "timing": t,
            "per_frame": per_frame, "settings": group.config.to_dict(), "settings_hash": group_hash(group),
            "batch": {"grid": group.grid, "retina": list(group.retina), "cell": list(cell),
                      "natural_retina": list(natural_retina(group.config, clip)),

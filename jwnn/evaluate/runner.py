@@ -17,8 +17,10 @@ and the run goes on.
 
 Metrics (DESIGN.md): one definition for every tracker, with the SR threshold ``k = (w0 + h0) / 4 +
 SR_RADIUS`` using the paper's R = 10 for all trackers and all settings, so SR is comparable across
-trackers and sweep settings. fps = updated frames / seconds inside ``update`` (decode, ``init`` and
-compilation excluded; ``init_seconds`` is reported beside it); ``end_to_end_fps`` adds decoding.
+trackers and sweep settings. Timing follows the one rule of :mod:`jwnn.timing`: fps = frames updated
+after the first / seconds inside ``update`` (decode, ``init`` and compilation apart: ``init`` is the
+``compile_seconds``); ``end_to_end_fps`` adds decoding. Every record stores ``sr_radius`` and
+``code_version`` (:func:`jwnn.timing.code_version`).
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ from jwnn.clips import Clip, load_clip
 from jwnn.errors import FrameError, ResumeError
 from jwnn.evaluate.files import finite as _finite, jsonable as _clean
 from jwnn.interface import as_box
+from jwnn.timing import Timing, code_version
 
 from jwnn.metrics import SR_RADIUS  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
 RESULTS = "results"
@@ -80,14 +83,11 @@ def clip_metrics(boxes, clip: Clip, mi_centres=None, masks=None) -> dict:
     return m
 
 
-def timing(run: ClipRun) -> dict:
-    T = len(run.boxes)
-    track_s = float(np.sum(run.update_seconds))
-    dec_s = float(np.sum(run.decode_seconds))
-    fps = (T - 1) / track_s if T > 1 and track_s > 0 else float("nan")
-    e2e = (T - 1) / (track_s + dec_s) if T > 1 and track_s + dec_s > 0 else float("nan")
-    return {"fps": fps, "end_to_end_fps": e2e, "init_seconds": float(run.init_seconds),
-            "track_seconds": track_s, "decode_seconds": dec_s}
+def timing_of(run: ClipRun) -> Timing:
+    """The :class:`~jwnn.timing.Timing` of a clip run: ``update`` of frames 1..T-1 is the stepping,
+    ``init`` (which compiles) the set-up, decoding of frames 1..T-1 apart."""
+    return Timing(len(run.boxes), float(np.sum(run.update_seconds[1:])), float(run.init_seconds),
+                  float(np.sum(run.decode_seconds[1:])), "host")
 
 
 def result_paths(out, tracker: str, clip: str) -> tuple[Path, Path]:
@@ -130,6 +130,7 @@ def write_result(out, tracker: str, clip: Clip, boxes, record: dict) -> dict:
     txt, js = result_paths(out, tracker, clip.name)
     write_boxes(txt, boxes)
     rec = {"tracker": tracker, "clip": clip.name, "status": "ok", "frames": len(clip),
+           "sr_radius": SR_RADIUS, "code_version": code_version(),
            "frames_without_truth": int((~np.asarray(clip.valid)).sum()),
            "skipped_frames": [{"frame": i, "error": why} for i, why in clip.skipped_frames.items()], **record}
     atomic.write_text(js, json.dumps(_clean(rec), indent=1))
@@ -147,7 +148,7 @@ def write_failure(out, tracker: str, clip_name: str, error: BaseException | str,
     else:
         msg, tb = str(error), ""
     rec = {"tracker": tracker, "clip": clip_name, "status": "failed", "error": msg, "traceback": tb,
-           "settings_hash": settings_hash}
+           "settings_hash": settings_hash, "code_version": code_version()}
     if isinstance(error, FrameError) and error.frame is not None:
         rec["frame"] = error.frame
     if txt.exists():
@@ -264,7 +265,7 @@ def evaluate_clip(out, name: str, tracker, clip: Clip, progress: bool = False,
     run = track_clip(tracker, clip, progress=progress)
     m = clip_metrics(run.boxes, clip, run.mi_centres, run.masks)
     per_frame = m.pop("per_frame")
-    t = timing(run)
+    t = timing_of(run).record()
     m["fps"] = t["fps"]
     rec = {"mode": "single", "sr_radius": SR_RADIUS, "metrics": m, "timing": t,
            "per_frame": per_frame, "settings": settings_of(tracker), "settings_hash": settings_hash}
