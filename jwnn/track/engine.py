@@ -17,12 +17,13 @@ the one rule of :mod:`jwnn.timing`.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import numpy as np
 
 from jwnn import timing
+from jwnn.errors import FrameError
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
 
 
@@ -86,6 +87,38 @@ class Stepper:
 
     def add_decode(self, seconds: float) -> None:
         self.decode_seconds += float(seconds)
+
+    def run(self, n: int, frame_for: Callable, progress=None) -> "HostRun":
+        """Step frames 1..n-1 of a clip: ``frame_for(i, last)`` gives frame ``i`` (``last``: the
+        previous step's device StepOutput, so a hook can crop from it, as the follower does), timed
+        as decoding; a :class:`~jwnn.errors.FrameError` there ends the run (``failure``).
+        ``progress``: an optional tqdm-like bar over the frames. Returns the per-frame record."""
+        outs, steps, decode = [self.first], [0.0], [0.0]
+        failure = None
+        for i in range(1, n):
+            t0 = timing.now()
+            try:
+                frame = frame_for(i, self.last)
+            except FrameError as e:
+                failure = {"frame": i, "error": str(e)}
+                break
+            decode.append(timing.now() - t0)
+            self.add_decode(decode[-1])
+            before = self.step_seconds
+            outs.append(self.step(frame))
+            steps.append(self.step_seconds - before)
+            if progress is not None:
+                progress.update(1)
+        return HostRun(outs, np.array(steps), np.array(decode), failure)
+
+
+class HostRun(NamedTuple):
+    """What :meth:`Stepper.run` stepped: per-frame device outputs and times (frame 0: the initial output, 0 s)."""
+
+    outputs: list  # [T] StepOutput (device arrays); :func:`fetch` + :func:`stack_outputs` for numpy
+    step_seconds: np.ndarray  # [T]
+    decode_seconds: np.ndarray  # [T] (frame 0: 0, it is decoded before the Stepper starts)
+    failure: dict | None  # {"frame": i, "error": ...} when frame i could not be read
 
     @property
     def timing(self) -> timing.Timing:

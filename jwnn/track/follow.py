@@ -5,7 +5,9 @@ default 60 % of each side of the frame), centred on the first box at frame 0. Ev
 
     crop_t           = frame_t[camera window at p_t]                    the camera image [ch, cw, 3]
     state, out       = tracker.step(state, crop_t)                      the DRASiW tracker, unchanged,
-                                                                        in camera coordinates
+                                                                        in camera coordinates (driven by
+                                                                        jwnn.track.engine.Stepper, the
+                                                                        crop its per-step hook)
     (i, j)           = (dx, -dy) of the best displacement, in pixels    (servo.shift_to_ij)
     v, omega         = servo((i, j), v, omega, eps)                     the paper's law
     p_{t+1}          = clamp(p_t + window_velocity(v, omega), frame)    the camera moves
@@ -32,22 +34,20 @@ Metrics (the paper's, plus the tracking metrics in frame coordinates):
 """
 from __future__ import annotations
 
-import time
 from typing import NamedTuple
 
-import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from jwnn import metrics
+from jwnn import metrics, timing
 from jwnn.clips.clip import Clip
-from jwnn.errors import FrameError
 from jwnn.track.config import TrackerConfig
+from jwnn.track.engine import Stepper, fetch
 from jwnn.track.servo import servo, shift_to_ij, window_velocity
-from jwnn.track.tracker import start
 
 DEFAULT_CAMERA = 0.6  # camera window side as a fraction of the frame side
 DEFAULT_EPS = 0.5
+FOLLOW_OUTPUTS = frozenset({"mi_centre"})  # what the follower reads besides the box, shift and response
 
 
 class FollowResult(NamedTuple):
@@ -63,12 +63,13 @@ class FollowResult(NamedTuple):
     at_border: np.ndarray  # [T] bool: the servo wanted the window beyond the frame (it was clamped)
     velocity: np.ndarray  # [T, 2] (v, omega) after the servo update of each frame
     response: np.ndarray  # [T] best response (fraction of RAMs); frame 0: 1 (trained on it)
-    step_seconds: np.ndarray  # [T] time inside the tracker per frame (frame 0: init)
+    step_seconds: np.ndarray  # [T] time stepping each frame (frame 0: 0, it is not stepped), compile apart
     metrics: dict  # summary, see :func:`follow_metrics`
     config: TrackerConfig
     eps: float
     camera_size: tuple  # (w, h) pixels actually used
     failure: dict | None = None  # {"frame": i, "error": message} when frame i could not be read
+    compile_seconds: float = 0.0  # building, initialising and compiling the step (jwnn.timing)
 
 
 def camera_size(frame_shape, box, camera=DEFAULT_CAMERA, margin: float = 0.0) -> tuple[int, int]:
@@ -147,40 +148,44 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
         return clip.frame(i)[y:y + size[1], x:x + size[0]], np.array([x, y], np.float64)
 
     img, off = crop(0, p)
-    t0 = time.perf_counter()
-    trk, state = start(config, img, box0 - np.r_[off, 0.0, 0.0])
-    out = jax.tree_util.tree_map(np.asarray, trk.output(state))
-    init_s = time.perf_counter() - t0
+    stepper = Stepper.start(config, img, box0 - np.r_[off, 0.0, 0.0], FOLLOW_OUTPUTS)
     cam = [np.r_[off, size]]
-    boxes, mis, resp, vel, secs = [out.box], [out.mi_centre], [1.0], [np.zeros(2)], [init_s]
     border = [False]
+    vel = [np.zeros(2)]
     v = omega = np.float32(0.0)
-    cell = np.asarray(state.size, np.float64) / np.array(trk.retina, np.float64)  # (cy, cx) px per cell
+    cell = np.asarray(stepper.state.size, np.float64) / np.array(stepper.trk.retina, np.float64)  # (cy, cx) px per cell
     step_px = cell * config.stride
-    bar = tqdm(range(1, T), desc=f"follow {clip.name}", unit="frame", disable=not progress, leave=False)
-    failure = None
-    for i in bar:
+
+    def servo_on(last):
+        """The servo law on a step's best displacement: the new (v, omega)."""
+        shift_px = np.asarray(last.shift).astype(np.float64) * step_px  # (dy, dx) in pixels
+        nv, no = servo(shift_to_ij(shift_px), v, omega, eps)
+        return np.float32(nv), np.float32(no)
+
+    def frame_for(i, last):  # the per-step hook: the camera moves on the last output, then sees frame i
+        nonlocal p, v, omega
+        if i > 1:
+            v, omega = servo_on(last)
+            vel.append(np.array([v, omega], np.float64))
         want = p + np.asarray(window_velocity(v, omega), np.float64)
         p = _clamp_camera(want, size, frame_hw)
-        try:
-            img, off = crop(i, p)
-        except FrameError as e:
-            failure = {"frame": i, "error": str(e)}
-            break
+        img, off = crop(i, p)
         border.append(bool(np.any(p != want)))
-        t0 = time.perf_counter()
-        state, o = trk.step(state, img)
-        o = jax.tree_util.tree_map(np.asarray, o)
-        secs.append(time.perf_counter() - t0)
-        shift_px = o.shift.astype(np.float64) * step_px  # (dy, dx) in pixels
-        v, omega = servo(shift_to_ij(shift_px), v, omega, eps)
-        v, omega = np.float32(v), np.float32(omega)
         cam.append(np.r_[off, size])
-        boxes.append(o.box)
-        mis.append(o.mi_centre)
-        resp.append(float(o.response))
-        vel.append(np.array([v, omega], np.float64))
+        return img
+
+    bar = tqdm(total=T - 1, desc=f"follow {clip.name}", unit="frame", disable=not progress, leave=False)
+    run = stepper.run(T, frame_for, bar)
     bar.close()
+    failure = run.failure  # a frame that failed to crop added no camera; its servo step was the last one's
+    if failure is None and len(run.outputs) > 1:  # the servo update after the last step
+        v, omega = servo_on(run.outputs[-1])
+        vel.append(np.array([v, omega], np.float64))
+    outs = fetch(run.outputs)
+    boxes = [o.box for o in outs]
+    mis = [o.mi_centre for o in outs]
+    resp = [1.0] + [float(o.response) for o in outs[1:]]
+    secs = run.step_seconds
     if failure is not None:
         T = len(cam)
         clip = clip.subclip(0, T, name=clip.name)
@@ -188,10 +193,8 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     local = np.stack(boxes).astype(np.float64)  # [T, 4] in camera coordinates
     boxes_f = local + np.c_[cam[:, :2], np.zeros((T, 2))]
     mis_f = np.stack(mis).astype(np.float64) + cam[:, :2]
-    if T > 2:  # init and the first step include compilation: count them as a typical step
-        secs[0] = secs[1] = float(np.median(secs[2:]))
     return _result(clip, config, eps, size, cam, boxes_f, mis_f, np.stack(vel), np.array(resp), np.array(secs),
-                   margin_px, np.array(border))._replace(failure=failure)
+                   margin_px, np.array(border))._replace(failure=failure, compile_seconds=stepper.compile_seconds)
 
 
 def _result(clip, config, eps, size, cam, boxes, mis, vel, resp, secs, margin_px, border) -> FollowResult:
@@ -228,7 +231,7 @@ def follow_metrics(pointing, offset, inside, in_window, valid, response, seconds
         "frames_out": int(np.sum(np.asarray(valid) & ~np.asarray(inside))),
         "window_exits": _events(np.asarray(in_window), np.asarray(valid)),
         "quality": float(np.mean(response[1:])) if n > 1 else float("nan"),
-        "fps": float(n / max(float(np.sum(seconds)), 1e-12)),
+        "fps": timing.per_frame_fps(seconds),  # the one rule: frames stepped after the first / their seconds
     }
     return out
 

@@ -9,7 +9,6 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jwnn.clips.clip import Clip
-from jwnn.errors import FrameError
 from jwnn.track.config import TrackerConfig
 from jwnn.timing import Timing, now
 from jwnn.track import engine
@@ -101,30 +100,18 @@ def _track_scan(clip: Clip, config: TrackerConfig, want: frozenset) -> TrackResu
 
 
 def _track_host(clip: Clip, config: TrackerConfig, want: frozenset, progress: bool) -> TrackResult:
-    n = len(clip)
     t0 = now()
     frame = clip.frame(0)
-    decode = [now() - t0]
-    run = engine.Stepper.start(config, frame, clip.first_box, want)
-    outs = [run.first]  # device arrays; fetched to the host once, at the end
-    steps = [0.0]
-    bar = tqdm(range(1, n), desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
-    failure = None
-    for i in bar:
-        t0 = now()
-        try:
-            frame = clip.frame(i)
-        except FrameError as e:
-            failure = {"frame": i, "error": str(e)}
-            break
-        decode.append(now() - t0)
-        before = run.step_seconds
-        outs.append(run.step(frame))
-        steps.append(run.step_seconds - before)
+    first_decode = now() - t0
+    stepper = engine.Stepper.start(config, frame, clip.first_box, want)
+    bar = tqdm(total=len(clip) - 1, desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)
+    run = stepper.run(len(clip), lambda i, last: clip.frame(i), bar)
     bar.close()
-    stacked = engine.stack_outputs(engine.fetch(outs))
-    return TrackResult(stacked, np.array(steps), np.array(decode), run.compile_seconds, config, run.trk.retina,
-                       failure, "host")
+    stacked = engine.stack_outputs(engine.fetch(run.outputs))  # fetched to the host once, at the end
+    decode = run.decode_seconds.copy()
+    decode[0] = first_decode
+    return TrackResult(stacked, run.step_seconds, decode, stepper.compile_seconds, config, stepper.trk.retina,
+                       run.failure, "host")
 
 
 def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_images: bool = False) -> list[TrackResult]:
