@@ -9,10 +9,12 @@ sub-task videos. Every filter runs in the papers' tracker (``TrackerConfig.paper
 
 Outputs under ``--out`` (default ``runs/table1``):
 
-- ``results/<clip>/<filter>.json``: one file per finished (clip, filter) run, written atomically as
-  soon as it ends (metrics, per-frame TE and CE, timings, settings, or the error). A rerun skips the
-  runs that have a file (``--retry-failed`` reruns the failed ones), so a failure part-way keeps
-  everything that finished.
+- ``results/<filter>/<clip>.txt`` and ``.json``: the evaluation harness's result store
+  (:mod:`jwnn.evaluate.runner`): the boxes and one record per finished (clip, filter) run, written
+  atomically as soon as it ends (metrics, per-frame TE and CE, the timing of :mod:`jwnn.timing`, the
+  settings and their hash, the SR radius, the code version; or the error). A rerun resumes with the
+  harness's rule: it skips the runs complete with the same settings (``--retry-failed`` reruns the
+  failed ones), so a failure part-way keeps everything that finished.
 - ``table1.md`` / ``table1.json``: the tables (dough phases, real clips), the means and the winner
   of each row (highest SR, then lowest TE until failure); on the clips with masks (DAVIS, the dough
   phases) also the DAVIS mask J mean (and F mean) per filter: the step's own object mask
@@ -38,7 +40,6 @@ import json
 import os
 import sys
 import time
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -95,15 +96,25 @@ def load_task_clip(task: dict):
     return load_clip(task["path"])
 
 
-def result_path(out: Path, task: dict, filt: str) -> Path:
-    return out / "results" / safe_name(task["name"]) / f"{filt}.json"
+def config_for(filt: str):
+    from jwnn.track import TrackerConfig
+
+    return TrackerConfig.paper(filter=filt)
 
 
-def _write_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, default=float))
-    os.replace(tmp, path)
+def run_hash(filt: str) -> str:
+    """The harness's settings hash of one filter's runs (:func:`jwnn.evaluate.runner.settings_hash`)."""
+    from jwnn.evaluate.runner import settings_hash
+
+    cfg = config_for(filt)
+    return settings_hash(f"table1-{filt}", cfg, cfg.seed)
+
+
+def read_result(out: Path, task: dict, filt: str) -> dict | None:
+    """The harness record of (clip, filter): ``results/<filter>/<clip>.json`` (None when absent)."""
+    from jwnn.evaluate.runner import read_record
+
+    return read_record(out, filt, safe_name(task["name"]))
 
 
 def _mean_std(x: np.ndarray) -> tuple[float, float]:
@@ -149,24 +160,30 @@ def measure(result, clip) -> dict:
 
 
 def run_task(task: dict, filt: str, out: str) -> dict:
-    """Track one clip with one filter and write its result file (in a worker process)."""
-    from jwnn.track import TrackerConfig, track
+    """Track one clip with one filter and write its result into the harness's store (in a worker
+    process): ``results/<filter>/<clip>.txt`` and ``.json`` (:func:`jwnn.evaluate.runner.write_result`,
+    with the settings hash, the timing of :mod:`jwnn.timing`, the SR radius and the code version)."""
+    from jwnn.evaluate import runner
+    from jwnn.track import track
 
-    path = result_path(Path(out), task, filt)
-    rec = {"clip": task["name"], "filter": filt, "task": task, "code": code_version()}
+    name = safe_name(task["name"])
+    h = run_hash(filt)
     t0 = time.time()
     try:
         clip = load_task_clip(task)
-        cfg = TrackerConfig.paper(filter=filt)
-        rec["config"] = cfg.to_dict()
+        clip.name = name
+        cfg = config_for(filt)
         res = track(clip, cfg, progress=False, keep_images=False)
-        rec["metrics"], rec["series"] = measure(res, clip)
+        metrics_, series = measure(res, clip)
+        rec = {"mode": "table1", "filter": filt, "task": task, "metrics": metrics_, "series": series,
+               "timing": res.timing.record(), "settings": cfg.to_dict(), "settings_hash": h,
+               "wall_seconds": time.time() - t0}
+        runner.write_result(Path(out), filt, clip, res.boxes, rec)
+        error = None
     except Exception as e:  # record the failure, keep going
-        rec["error"] = f"{type(e).__name__}: {e}"
-        rec["trace"] = traceback.format_exc(limit=5)
-    rec["wall_seconds"] = time.time() - t0
-    _write_atomic(path, rec)
-    return {"clip": task["name"], "filter": filt, "error": rec.get("error"), "seconds": rec["wall_seconds"]}
+        runner.write_failure(Path(out), filt, name, e, h)
+        error = f"{type(e).__name__}: {e}"
+    return {"clip": task["name"], "filter": filt, "error": error, "seconds": time.time() - t0}
 
 
 def _worker_init():
@@ -180,16 +197,20 @@ def has_masks(task: dict) -> bool:
     return task["kind"] == DOUGH or (Path(task["path"]) / "masks").is_dir()
 
 
-def _done(path: Path, retry_failed: bool, task: dict | None = None) -> bool:
-    if not path.is_file():
+def _done(out: Path, task: dict, filt: str, retry_failed: bool) -> bool:
+    """Resume: a run is done when its record is complete with this filter's settings (the harness's
+    rule, :func:`jwnn.evaluate.runner.is_complete`), or failed and not ``retry_failed``; a record of
+    a clip with masks that has no J yet is rerun."""
+    from jwnn.evaluate.runner import is_complete
+
+    rec = read_result(out, task, filt)
+    if rec is None:
         return False
-    try:
-        rec = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return False
-    if task is not None and "metrics" in rec and "j_mean" not in rec["metrics"] and has_masks(task):
+    if rec.get("status") == "failed":
+        return not retry_failed and rec.get("settings_hash") == run_hash(filt)
+    if "j_mean" not in rec.get("metrics", {}) and has_masks(task):
         return False  # written before the masks were scored: rerun for its J
-    return not (retry_failed and "error" in rec)
+    return is_complete(out, filt, safe_name(task["name"]), None, run_hash(filt))
 
 
 def _cost(task: dict, filt: str) -> float:
@@ -202,7 +223,7 @@ def _cost(task: dict, filt: str) -> float:
 def run_all(tasks: list[dict], filters: list[str], out: Path, workers: int, retry_failed: bool) -> list[dict]:
     from tqdm.auto import tqdm
 
-    todo = [(t, f) for t in tasks for f in filters if not _done(result_path(out, t, f), retry_failed, t)]
+    todo = [(t, f) for t in tasks for f in filters if not _done(out, t, f, retry_failed)]
     todo.sort(key=lambda tf: -_cost(*tf))
     skipped = len(tasks) * len(filters) - len(todo)
     if skipped:
@@ -235,9 +256,9 @@ def load_results(out: Path, tasks: list[dict], filters: list[str]) -> dict:
     res = {}
     for t in tasks:
         for f in filters:
-            p = result_path(out, t, f)
-            if p.is_file():
-                res[(t["name"], f)] = json.loads(p.read_text())
+            rec = read_result(out, t, f)
+            if rec is not None:
+                res[(t["name"], f)] = rec
     return res
 
 
@@ -347,23 +368,14 @@ def j_table(title: str, rows: dict, filters: list[str]) -> str | None:
     return "\n".join(lines)
 
 
-def code_version() -> str:
-    """``git describe`` of the checkout the report was made from ("-dirty" with local changes)."""
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True,
-                              timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def report(out: Path, tasks: list[dict], filters: list[str], log: list[dict]) -> str:
+    from jwnn import timing
+
     results = load_results(out, tasks, filters)
     groups = {"dough": [t for t in tasks if t["kind"] == DOUGH], "real": [t for t in tasks if t["kind"] != DOUGH]}
     titles = {"dough": "Built-in dough clip, one row per phase (the paper's sub-tasks)",
               "real": "Real clips (../shared/clips)"}
-    doc = {"filters": list(filters), "labels": {f: LABELS.get(f, f) for f in filters}, "code": code_version(),
+    doc = {"filters": list(filters), "labels": {f: LABELS.get(f, f) for f in filters}, "code": timing.code_version(),
            "tables": {}}
     md = ["# Table I, measured", "",
           "TE: mean ± std of the distance (px) between the mental image's centre of mass and the true centre over the "
