@@ -17,7 +17,13 @@ the clips' own grids), so they share one compiled step:
 - devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
   on 4 devices and on 1 and compares every box and MI centre.
 
+``--preset paper`` runs the papers' tracker instead of the default; ``--no-lanes`` only the scan path.
 Prints one JSON line. The CPU may be shared with other work: the figures are indicative.
+
+Measured (2 shared cores): the paper preset's integer counts batch exactly and faster; the default's
+``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
+frame (the batched step is several times slower than one clip's), and its float scores may be summed
+in another order under ``vmap`` (boxes can then differ from the clip alone after a near tie).
 """
 from __future__ import annotations
 
@@ -133,7 +139,7 @@ def setup(args):
     from jwnn.evaluate import batch
     from jwnn.track import TrackerConfig
 
-    config = TrackerConfig()
+    config = TrackerConfig.paper() if args.preset == "paper" else TrackerConfig()
     clips = load(Path(args.clips), args.n_clips, args.frames)
     grid = batch.common_retina(config, clips, "median")
     return config, clips, grid
@@ -146,6 +152,8 @@ def main():
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
+    ap.add_argument("--preset", choices=("default", "paper"), default="default")
+    ap.add_argument("--no-lanes", action="store_true", help="only the scan path (skip the lane scheduler and the devices check)")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.devices_check:
@@ -155,6 +163,13 @@ def main():
 
     config, clips, grid = setup(args)
     scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats)
+    scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+            "scan_fps_one_clip": round(scan_one, 1), "scan_fps_batch_total": round(scan_many, 1),
+            "scan_ratio": round(scan_many / scan_one, 3), "scan_batch_equals_alone": scan_same,
+            "scan_one_runs": [round(v, 1) for v in one_runs], "scan_batch_runs": [round(v, 1) for v in many_runs]}
+    if args.no_lanes:
+        print(json.dumps(scan))
+        return
     alone, batched = [], []
     for _ in range(args.repeats):  # interleaved; the best of each (the CPU is shared)
         alone.append(alone_fps(clips[: args.alone_clips], config, grid))
@@ -165,15 +180,12 @@ def main():
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env.setdefault("JAX_PLATFORMS", "cpu")
     p = subprocess.run([sys.executable, __file__, "--devices-check", "--clips", args.clips, "--n-clips",
-                        str(args.n_clips), "--frames", str(args.frames)], env=env, capture_output=True, text=True)
+                        str(args.n_clips), "--frames", str(args.frames), "--preset", args.preset], env=env, capture_output=True, text=True)
     dev = json.loads(p.stdout.split("RESULT", 1)[1]) if "RESULT" in p.stdout else {"error": p.stderr[-2000:]}
     print(json.dumps({
-        "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+        **scan,
         "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
         "devices": jax.device_count(),
-        "scan_fps_one_clip": round(scan_one, 1), "scan_fps_batch_total": round(scan_many, 1),
-        "scan_ratio": round(scan_many / scan_one, 3), "scan_batch_equals_alone": scan_same,
-        "scan_one_runs": [round(v, 1) for v in one_runs], "scan_batch_runs": [round(v, 1) for v in many_runs],
         "fps_one_clip_alone": round(fps_alone, 1),
         "fps_batch_total": round(fps_batch, 1), "ratio": round(fps_batch / fps_alone, 3),
         "fps_alone_runs": [round(v, 1) for v in alone], "fps_batch_runs": [round(v, 1) for v in batched],

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, NamedTuple, Sequence
@@ -46,7 +45,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
 from jwnn.clips import Clip
-from jwnn.timing import Timing
+from jwnn.timing import Timing, now
 from jwnn.track import TrackerConfig, build
 from jwnn.track import mask as track_mask
 
@@ -204,6 +203,24 @@ def lane_count(lengths: Sequence[int], devices: int, lanes: int | None = None) -
     return -(-lanes // devices) * devices
 
 
+@dataclass
+class _GroupRun:
+    """A group while it runs: its compiled functions, lane schedule, padded frame size, per-clip
+    outputs ``{clip: (boxes [T, 4], MI centres [T, 2], cells [T, h, w])}`` and step-time shares."""
+
+    g: Group
+    comp: tuple  # (tracker, vinit, vstep, vselect, sharding) of :func:`_compiled`
+    lanes: "_Lanes"
+    H: int
+    W: int
+    out: dict
+    share: dict  # {clip: seconds of the group's step time}
+    state: object = None  # the lanes' TrackerState (device, sharded)
+    stepped: bool = False  # the step has compiled (its first call was timed as compilation)
+    reported: set = field(default_factory=set)  # clips whose failure was reported
+    frames: np.ndarray | None = None  # [lanes, H, W, 3] host buffer, refilled every step
+
+
 class _Lanes:
     """Which clip and frame each lane of a group works on; a lane takes the next clip of the queue
     (longest first) when its clip ends or fails."""
@@ -284,8 +301,7 @@ def run_groups(
         W = max(clips[ci].frame_shape[1] for ci in g.clips)
         out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan),
                     np.zeros((lengths[ci], *g.retina), bool)) for ci in g.clips}
-        live.append(dict(g=g, comp=comp, lanes=_Lanes(order, L, lengths), H=H, W=W, out=out,
-                         share={ci: 0.0 for ci in g.clips}, state=None, stepped=False, reported=set()))
+        live.append(_GroupRun(g, comp, _Lanes(order, L, lengths), H, W, out, {ci: 0.0 for ci in g.clips}))
     if not live:
         return results
 
@@ -298,22 +314,22 @@ def run_groups(
             return e
 
     def requests():
-        return sorted({(ci, t) for L in live if L["g"].error is None for ci, t in L["lanes"].current() if ci >= 0})
+        return sorted({(ci, t) for L in live if L.g.error is None for ci, t in L.lanes.current() if ci >= 0})
 
     def report_fail(ci, e):
         for L in live:
-            g = L["g"]
-            if ci in L["out"] and g.error is None and ci not in L["reported"]:
-                L["reported"].add(ci)
+            g = L.g
+            if ci in L.out and g.error is None and ci not in L.reported:
+                L.reported.add(ci)
                 on_fail and on_fail(g, ci, e)
 
     pool = ThreadPoolExecutor(max_workers=threads or min(4, os.cpu_count() or 1))
     pending = {r: pool.submit(decode, *r) for r in requests()}
-    bar = tqdm(total=sum(lengths[ci] for L in live for ci in L["g"].clips), desc="batch", unit="frame",
+    bar = tqdm(total=sum(lengths[ci] for L in live for ci in L.g.clips), desc="batch", unit="frame",
                disable=not progress)
     dummy_box = np.array([0, 0, 8, 8], np.float32)
     try:
-        while any(L["lanes"].busy and L["g"].error is None for L in live):
+        while any(L.lanes.busy and L.g.error is None for L in live):
             frames = {}
             for r, f in pending.items():
                 fr = f.result()
@@ -323,7 +339,7 @@ def run_groups(
                 elif fr is not None:
                     frames[r] = fr
             for L in live:
-                L["lanes"].drop_failed(failed)
+                L.lanes.drop_failed(failed)
             missing = [r for r in requests() if r not in frames]  # lanes that moved to a new clip
             for r in missing:
                 fr = decode(*r)
@@ -332,20 +348,20 @@ def run_groups(
                     report_fail(r[0], fr)
                 elif fr is not None:
                     frames[r] = fr
-            cur = {id(L): L["lanes"].current() for L in live}
+            cur = {id(L): L.lanes.current() for L in live}
             for L in live:  # advance now, so the next frames decode while this step runs
-                L["lanes"].advance(failed)
+                L.lanes.advance(failed)
             pending = {r: pool.submit(decode, *r) for r in requests()}
             for L in live:
-                g = L["g"]
+                g = L.g
                 if g.error is not None:
                     continue
-                trk, vinit, vstep, vselect, sh = L["comp"]
+                trk, vinit, vstep, vselect, sh = L.comp
                 lane = cur[id(L)]
                 n = len(lane)
-                if L.get("frames") is None:  # one host buffer per group, refilled every step
-                    L["frames"] = np.zeros((n, L["H"], L["W"], 3), np.uint8)
-                batch = L["frames"]  # idle lanes keep stale pixels: they are masked
+                if L.frames is None:  # one host buffer per group, refilled every step
+                    L.frames = np.zeros((n, L.H, L.W, 3), np.uint8)
+                batch = L.frames  # idle lanes keep stale pixels: they are masked
                 new = np.zeros(n, bool)
                 run = np.zeros(n, bool)
                 for k, (ci, t) in enumerate(lane):
@@ -361,33 +377,33 @@ def run_groups(
                     mi = np.zeros((n, 2))
                     cm = np.zeros((n, *g.retina), bool)
                     if run.any():
-                        t0 = time.perf_counter()
-                        state, b, m, c = vstep(L["state"], batch, run)
+                        t0 = now()
+                        state, b, m, c = vstep(L.state, batch, run)
                         b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
-                        dt = time.perf_counter() - t0
-                        if not L["stepped"]:  # compiled on this call: time a second (pure) call
-                            L["stepped"] = True
+                        dt = now() - t0
+                        if not L.stepped:  # compiled on this call: time a second (pure) call
+                            L.stepped = True
                             g.compile_seconds += dt
-                            t0 = time.perf_counter()
-                            jax.block_until_ready(vstep(L["state"], batch, run))
-                            dt = time.perf_counter() - t0
+                            t0 = now()
+                            jax.block_until_ready(vstep(L.state, batch, run))
+                            dt = now() - t0
                         g.step_seconds += dt
                         g.frames += int(run.sum())
                         for k in np.flatnonzero(run):
-                            L["share"][lane[k][0]] += dt / run.sum()
+                            L.share[lane[k][0]] += dt / run.sum()
                         box[run], mi[run], cm[run] = b[run], m[run], c[run]
-                        L["state"] = state
+                        L.state = state
                     if new.any():
-                        t0 = time.perf_counter()
+                        t0 = now()
                         b0 = np.stack([clips[ci].first_box if ok else dummy_box
                                        for (ci, _), ok in zip(lane, new)]).astype(np.float32)
-                        hw = np.array([clips[ci].frame_shape if ok else (L["H"], L["W"])
+                        hw = np.array([clips[ci].frame_shape if ok else (L.H, L.W)
                                        for (ci, _), ok in zip(lane, new)], np.float32)
                         s0, b, m, c = vinit(batch, b0, hw)
-                        L["state"] = s0 if L["state"] is None else vselect(new, s0, L["state"])
+                        L.state = s0 if L.state is None else vselect(new, s0, L.state)
                         b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
                         box[new], mi[new], cm[new] = b[new], m[new], c[new]
-                        g.init_seconds += time.perf_counter() - t0
+                        g.init_seconds += now() - t0
                 except Exception as e:  # noqa: BLE001 - the group fails, the others go on
                     g.error = f"{type(e).__name__}: {e}"
                     for ci in g.clips:
@@ -398,12 +414,12 @@ def run_groups(
                 bar.update(int(active.sum()))
                 for k in np.flatnonzero(active):
                     ci, t = lane[k]
-                    L["out"][ci][0][t] = box[k]
-                    L["out"][ci][1][t] = mi[k]
-                    L["out"][ci][2][t] = cm[k]
+                    L.out[ci][0][t] = box[k]
+                    L.out[ci][1][t] = mi[k]
+                    L.out[ci][2][t] = cm[k]
                     if t == lengths[ci] - 1:
-                        r = BatchClipResult(L["out"][ci][0], L["out"][ci][1], float(L["share"][ci]), g,
-                                            L["out"][ci][2])
+                        r = BatchClipResult(L.out[ci][0], L.out[ci][1], float(L.share[ci]), g,
+                                            L.out[ci][2])
                         results[(g.name, clips[ci].name)] = r
                         on_done and on_done(g, ci, r)
     finally:

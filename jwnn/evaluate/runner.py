@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple, Sequence
@@ -39,7 +38,7 @@ from jwnn.clips import Clip, load_clip
 from jwnn.errors import FrameError, ResumeError
 from jwnn.evaluate.files import finite as _finite, jsonable as _clean
 from jwnn.interface import as_box
-from jwnn.timing import Timing, code_version
+from jwnn.timing import Timing, code_version, now
 
 from jwnn.metrics import SR_RADIUS  # R of the SR threshold for every tracker (the paper's 35 + 10 = 45 px)
 RESULTS = "results"
@@ -212,13 +211,13 @@ def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
     T = len(clip)
     boxes = np.empty((T, 4), np.float64)
     upd, dec = np.zeros(T), np.zeros(T)
-    t0 = time.perf_counter()
+    t0 = now()
     frame = clip.frame(0)
-    dec[0] = time.perf_counter() - t0
+    dec[0] = now() - t0
     box = as_box(clip.first_box)
-    t0 = time.perf_counter()
+    t0 = now()
     tracker.init(frame, box)
-    init_s = time.perf_counter() - t0
+    init_s = now() - t0
     boxes[0] = box
     has_mi = hasattr(tracker, "mi_centre")
     mis = np.empty((T, 2), np.float64) if has_mi else None
@@ -228,12 +227,12 @@ def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
     cells = [np.asarray(tracker.mask_cells, bool)] if has_mask else None  # frame 0: for_clip replaces it
     name = getattr(tracker, "name", type(tracker).__name__)
     for i in tqdm(range(1, T), desc=f"{name} {clip.name}", unit="frame", disable=not progress, leave=False):
-        t0 = time.perf_counter()
+        t0 = now()
         frame = clip.frame(i)
-        dec[i] = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        dec[i] = now() - t0
+        t0 = now()
         b = tracker.update(frame)
-        upd[i] = time.perf_counter() - t0
+        upd[i] = now() - t0
         boxes[i] = np.asarray(b, dtype=np.float64).reshape(4)
         if has_mi:
             mis[i] = tracker.mi_centre
