@@ -10,7 +10,8 @@ the clips' own grids), so they share one compiled step:
 
 - scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
   as one ``lax.scan`` (``jwnn.track.engine.scan_clip``) vs all of them as the scan vmapped over clips
-  (``scan_clips``), total frames/s, and whether every batched box equals the clip's box alone;
+  (``scan_clips``), all at once and in chunks of ``--lanes`` clips, total frames/s (keys: lanes), and
+  whether the batched boxes equal the clip's boxes alone;
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
   (all ``--repeats`` times, interleaved, the best of each reported; fps by :mod:`jwnn.timing`);
@@ -93,22 +94,23 @@ def padded(clips):
     return out, np.stack([c.first_box for c in clips]), np.array([c.frame_shape for c in clips], np.float32)
 
 
-def scan_runs(clips, config, grid, repeats):
+def scan_runs(clips, config, grid, repeats, lanes):
     """Best total frames/s of one clip alone and of all of them batched, both through the scan path,
     and whether the batched boxes equal each clip's alone."""
     from jwnn.track import engine
     from jwnn.track.tracker import BOX_ONLY
 
     frames, boxes, hw = padded(clips)
-    one, many = [], []
+    one, many = [], {L: [] for L in lanes}
     for _ in range(repeats):
         a = engine.scan_clip(config, frames[0], boxes[0], BOX_ONLY, grid, hw[0])
-        b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw)
         one.append(a.timing.fps)
-        many.append(b.timing.fps)
+        for L in lanes:
+            b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
+            many[L].append(b.timing.fps)
     same = all(np.array_equal(engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k]).outputs.box,
                               b.outputs.box[k]) for k in range(min(len(clips), 4)))
-    return max(one), max(many), same, one, many
+    return max(one), {L: max(v) for L, v in many.items()}, same, one, many
 
 
 def batch_run(clips, config, grid, devices=None):
@@ -153,6 +155,7 @@ def main():
     ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
     ap.add_argument("--preset", choices=("default", "paper"), default="default")
+    ap.add_argument("--lanes", default="2,4", help="clips per vmapped scan to try besides all of them")
     ap.add_argument("--no-lanes", action="store_true", help="only the scan path (skip the lane scheduler and the devices check)")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -162,11 +165,14 @@ def main():
     import jax
 
     config, clips, grid = setup(args)
-    scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats)
+    lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
+    scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats, lanes)
     scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
-            "scan_fps_one_clip": round(scan_one, 1), "scan_fps_batch_total": round(scan_many, 1),
-            "scan_ratio": round(scan_many / scan_one, 3), "scan_batch_equals_alone": scan_same,
-            "scan_one_runs": [round(v, 1) for v in one_runs], "scan_batch_runs": [round(v, 1) for v in many_runs]}
+            "scan_fps_one_clip": round(scan_one, 1),
+            "scan_fps_batch_total": {L: round(v, 1) for L, v in scan_many.items()},
+            "scan_ratio": {L: round(v / scan_one, 3) for L, v in scan_many.items()},
+            "scan_batch_equals_alone": scan_same, "scan_one_runs": [round(v, 1) for v in one_runs],
+            "scan_batch_runs": {L: [round(v, 1) for v in vs] for L, vs in many_runs.items()}}
     if args.no_lanes:
         print(json.dumps(scan))
         return

@@ -117,3 +117,13 @@ def test_padded_clips_of_other_sizes_batch_on_one_grid_as_alone():
         alone = engine.scan_clip(PAPER, c.frames, c.first_box, grid=(10, 10))
         assert np.array_equal(both.outputs.box[k], alone.outputs.box)
     assert both.timing.clips == 2 and both.timing.stepped == 10
+
+
+def test_batch_in_chunks_of_lanes_equals_all_at_once():
+    clips = [blob_clip(T=6, seed=s) for s in range(3)]
+    frames = np.stack([c.frames for c in clips])
+    boxes = np.stack([c.first_box for c in clips])
+    whole = engine.scan_clips(PAPER, frames, boxes)
+    chunks = engine.scan_clips(PAPER, frames, boxes, lanes=2)  # 2 + 1 (filled up with a copy)
+    assert np.array_equal(whole.outputs.box, chunks.outputs.box) and chunks.timing.clips == 3
+    assert chunks.timing.stepped == 15

@@ -208,26 +208,41 @@ def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> Sc
     return ScanRun(join_first(first, outs, T), state, t, trk.retina)
 
 
-def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None) -> ScanRun:
+def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, lanes: int | None = None) -> ScanRun:
     """``B`` clips ``[B, T, H, W, 3]`` from ``boxes [B, 4]``: the scan ``vmap``-ed over clips.
 
     The clips share one compiled step: their first boxes must give the same retina grid
     (``config.retina_for``) unless ``grid`` is given (each clip's cells are then its box / grid, as in
     :mod:`jwnn.evaluate.batch`); ``frame_hw [B, 2]``: each clip's real frame size when the frames
-    are padded to one size. Each clip is tracked exactly as alone on the same grid."""
+    are padded to one size. ``lanes``: clips per vmapped scan (default all ``B``); the clips run in
+    chunks of ``lanes`` one after the other through one compiled scan (the last chunk is filled up
+    with copies of its first clip, whose results are dropped), which keeps the memories of a chunk
+    in the CPU's caches. Each clip is tracked as alone on the same grid (bit for bit with integer
+    counts, the paper preset; the default's float scores may be summed in another order under vmap).
+    """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
     boxes = np.asarray(boxes, np.float32).reshape(B, 4)
     hw = np.tile(np.float32(frames.shape[2:4]), (B, 1)) if frame_hw is None else np.asarray(frame_hw, np.float32)
+    L = B if lanes is None else max(1, min(int(lanes), B))
     t0 = timing.now()
     trk = _tracker_for(config, boxes, grid, outputs)
-    state, first = _vinit(trk)(frames[:, 0], boxes, hw)
-    jax.block_until_ready(first)
-    state, first, outs, t = _scan(trk, state, first, frames[:, 1:], T, B, timing.now() - t0)
-    per_clip = [join_first(jax.tree.map(lambda a: a[k], first), jax.tree.map(lambda a: a[k], outs), T)
-                for k in range(B)]
+    compile_s = timing.now() - t0
+    per_clip, total, state = [], timing.Timing(T, 0.0, 0.0, 0.0, "scan", 0), None
+    for a in range(0, B, L):
+        idx = list(range(a, min(a + L, B)))
+        idx += [idx[0]] * (L - len(idx))  # a full chunk: one compiled shape
+        t0 = timing.now()
+        state, first = _vinit(trk)(frames[idx, 0], boxes[idx], hw[idx])
+        jax.block_until_ready(first)
+        state, first, outs, t = _scan(trk, state, first, frames[idx, 1:], T, min(L, B - a), timing.now() - t0)
+        total = total._replace(step_seconds=total.step_seconds + t.step_seconds,  # fillers included: real time
+                               compile_seconds=total.compile_seconds + t.compile_seconds,
+                               decode_seconds=total.decode_seconds + t.decode_seconds, clips=total.clips + t.clips)
+        per_clip += [join_first(jax.tree.map(lambda x: x[k], first), jax.tree.map(lambda x: x[k], outs), T)
+                     for k in range(t.clips)]
     stacked = StepOutput(*[np.stack(f) for f in zip(*per_clip)])
-    return ScanRun(stacked, state, t, trk.retina)
+    return ScanRun(stacked, state, total._replace(compile_seconds=total.compile_seconds + compile_s), trk.retina)
 
 
 _VINITS: dict = {}
