@@ -1,5 +1,9 @@
 """Batched DRASiW evaluation: one compiled step vmapped over clips, the clip axis sharded over devices.
 
+The lanes themselves (the lockstep run, padding, lane count, the compiled sharded step) are the
+driver's, :func:`jwnn.track.engine.run_lanes` (re-exported here as ``run_groups``); this module plans
+the groups, splits the clips over hosts and writes the result records.
+
 Representation. The tracker's state carries its geometry as traced values (box position, box size,
 real frame size; the cell size is box size / retina cells), so clips that share one retina grid
 ``(h, w)`` in cells share one compiled step. A batch is therefore a *group*: one TrackerConfig, one
@@ -32,51 +36,21 @@ equally by its active clips; a clip's ``fps`` = frames stepped after the first /
 """
 from __future__ import annotations
 
-import math
-import os
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from typing import Callable, NamedTuple, Sequence
+from typing import Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
-from tqdm.auto import tqdm
 
 from jwnn.clips import Clip
-from jwnn.timing import Timing, now
+from jwnn.timing import Timing
 from jwnn.track import TrackerConfig, build
 from jwnn.track import mask as track_mask
+from jwnn.track.engine import AXIS, BatchClipResult, Group, lane_count, pad_into
+from jwnn.track.engine import run_lanes as run_groups
 
-AXIS = "clips"
-
-
-@dataclass
-class Group:
-    """One compiled batch: a tracker name (results folder), a config, a retina grid and its clips."""
-
-    name: str
-    config: TrackerConfig
-    retina: tuple  # (h, w) cells
-    clips: list  # indices into the clip list
-    grid: str = "exact"
-    lanes: int = 0  # parallel lanes (a multiple of the device count); each tracks clips in turn
-    compile_seconds: float = 0.0
-    init_seconds: float = 0.0
-    step_seconds: float = 0.0
-    frames: int = 0
-    error: str | None = None
-
-
-class BatchClipResult(NamedTuple):
-    """One clip's track from a batched run."""
-
-    boxes: np.ndarray  # [T, 4]
-    mi_centres: np.ndarray  # [T, 2]
-    seconds: float  # this clip's share of the group's step time (compilation excluded)
-    group: Group
-    cells: np.ndarray | None = None  # [T, h, w] bool object masks in retina cells (jwnn.track.mask)
+__all__ = ["AXIS", "BatchClipResult", "Group", "build", "common_retina", "lane_count", "natural_retina", "pad_into",
+           "plan_groups", "run_batch", "run_groups", "evaluate_batch", "evaluate_groups", "group_hash", "record_for",
+           "initialize", "process_share", "barrier"]
 
 
 def natural_retina(config: TrackerConfig, clip: Clip) -> tuple:
@@ -136,298 +110,6 @@ def barrier(name: str) -> None:
 
     multihost_utils.sync_global_devices(name)
 
-
-# ----------------------------------------------------------------------------- compiled group functions
-def _mesh(devices) -> Mesh:
-    return Mesh(np.array(list(devices)), (AXIS,))
-
-
-_COMPILED: dict = {}
-
-
-def _compiled(group: Group, mesh: Mesh):
-    """``(tracker, vinit, vstep, sharding)`` for a group's config and grid on ``mesh`` (cached, so a
-    second run with the same settings reuses the compilation)."""
-    key = (group.config, tuple(group.retina), tuple(mesh.devices.flat))
-    if key not in _COMPILED:
-        if len(_COMPILED) >= 32:
-            _COMPILED.pop(next(iter(_COMPILED)))
-        _COMPILED[key] = _make_compiled(group, mesh)
-    return _COMPILED[key]
-
-
-def _make_compiled(group: Group, mesh: Mesh):
-    trk = build(group.config, group.retina)
-    sh = NamedSharding(mesh, PartitionSpec(AXIS))
-    cells = lambda o: o.mask  # [h, w] the step's object mask in retina cells
-
-    def init1(frame, box, hw):
-        state = trk.init(frame, box, hw)
-        o = trk.output(state)
-        return state, o.box, o.mi_centre, cells(o)
-
-    def step1(state, frame, m):
-        new, o = trk.step(state, frame)
-        kept = jax.tree_util.tree_map(lambda a, b: jnp.where(m, a, b), new, state)
-        return kept, o.box, o.mi_centre, cells(o)
-
-    def select1(m, a, b):
-        return jax.tree_util.tree_map(lambda x, y: jnp.where(m, x, y), a, b)
-
-    vinit = jax.jit(jax.vmap(init1), in_shardings=(sh, sh, sh), out_shardings=sh)
-    vstep = jax.jit(jax.vmap(step1), in_shardings=(sh, sh, sh), out_shardings=sh)
-    vselect = jax.jit(jax.vmap(select1), in_shardings=(sh, sh, sh), out_shardings=sh)
-    return trk, vinit, vstep, vselect, sh
-
-
-# ----------------------------------------------------------------------------- the lockstep run
-def pad_into(dst: np.ndarray, frame: np.ndarray) -> None:
-    """Copy ``frame [h, w, 3]`` into ``dst [H, W, 3]``, repeating its last row and column (edge
-    padding): the tracker clamps reads to the array, so a padded frame reads exactly what the real
-    one reads alone, and a clip batched with larger frames is tracked as it is alone."""
-    h, w = frame.shape[:2]
-    dst[:h, :w] = frame
-    if w < dst.shape[1]:
-        dst[:h, w:] = frame[:, w - 1 : w]
-    if h < dst.shape[0]:
-        dst[h:] = dst[h - 1 : h]
-
-
-def lane_count(lengths: Sequence[int], devices: int, lanes: int | None = None) -> int:
-    """Lanes of a group: ``lanes`` if given, else enough that the longest clip bounds the run time
-    (``ceil(sum / max)``, at most one per clip); rounded up to a multiple of the device count."""
-    n = len(lengths)
-    if lanes is None:
-        lanes = min(n, max(1, math.ceil(sum(lengths) / max(lengths))))
-    lanes = max(1, min(int(lanes), n))
-    return -(-lanes // devices) * devices
-
-
-@dataclass
-class _GroupRun:
-    """A group while it runs: its compiled functions, lane schedule, padded frame size, per-clip
-    outputs ``{clip: (boxes [T, 4], MI centres [T, 2], cells [T, h, w])}`` and step-time shares."""
-
-    g: Group
-    comp: tuple  # (tracker, vinit, vstep, vselect, sharding) of :func:`_compiled`
-    lanes: "_Lanes"
-    H: int
-    W: int
-    out: dict
-    share: dict  # {clip: seconds of the group's step time}
-    state: object = None  # the lanes' TrackerState (device, sharded)
-    stepped: bool = False  # the step has compiled (its first call was timed as compilation)
-    reported: set = field(default_factory=set)  # clips whose failure was reported
-    frames: np.ndarray | None = None  # [lanes, H, W, 3] host buffer, refilled every step
-
-
-class _Lanes:
-    """Which clip and frame each lane of a group works on; a lane takes the next clip of the queue
-    (longest first) when its clip ends or fails."""
-
-    def __init__(self, order, n_lanes, lengths):
-        self.queue = list(order)
-        self.lengths = lengths
-        self.clip = [-1] * n_lanes
-        self.t = [0] * n_lanes
-        for k in range(n_lanes):
-            self.refill(k)
-
-    def refill(self, k):
-        self.clip[k] = self.queue.pop(0) if self.queue else -1
-        self.t[k] = 0
-
-    def current(self):
-        return list(zip(self.clip, self.t))
-
-    def advance(self, failed):
-        for k, ci in enumerate(self.clip):
-            if ci < 0:
-                continue
-            self.t[k] += 1
-            if self.t[k] >= self.lengths[ci] or ci in failed:
-                self.refill(k)
-
-    def drop_failed(self, failed):
-        for k, ci in enumerate(self.clip):
-            while self.clip[k] >= 0 and self.clip[k] in failed:
-                self.refill(k)
-
-    @property
-    def busy(self):
-        return any(ci >= 0 for ci in self.clip)
-
-
-def run_groups(
-    clips: Sequence[Clip],
-    groups: Sequence[Group],
-    *,
-    devices=None,
-    lanes: int | None = None,
-    progress: bool = True,
-    on_done: Callable[[Group, int, BatchClipResult], None] | None = None,
-    on_fail: Callable[[Group, int, BaseException | str], None] | None = None,
-    threads: int | None = None,
-) -> dict[tuple[str, str], BatchClipResult]:
-    """Run every group in lockstep; returns ``{(group.name, clip.name): result}``.
-
-    Each group has :func:`lane_count` lanes (``lanes`` overrides); a lane tracks its clips one after
-    the other, so clips of different lengths keep the lanes busy (a new clip is initialised in its
-    lane while the others step). ``on_done(group, clip_index, result)`` is called as soon as a clip's
-    last frame is tracked; ``on_fail(group, clip_index, error)`` when a clip fails (a frame does not
-    decode, or its group does not compile or run); the other clips go on.
-    """
-    devices = list(jax.local_devices() if devices is None else devices)
-    mesh = _mesh(devices)
-    nd = len(devices)
-    lengths = [len(c) for c in clips]
-    failed: dict[int, BaseException] = {}
-    results: dict[tuple[str, str], BatchClipResult] = {}
-    live = []
-    for g in groups:
-        if not g.clips:
-            continue
-        order = sorted(g.clips, key=lambda ci: -lengths[ci])
-        L = lane_count([lengths[ci] for ci in g.clips], nd, lanes)
-        g.lanes = L
-        try:
-            comp = _compiled(g, mesh)
-        except Exception as e:  # noqa: BLE001
-            g.error = f"{type(e).__name__}: {e}"
-            for ci in g.clips:
-                on_fail and on_fail(g, ci, e)
-            continue
-        H = max(clips[ci].frame_shape[0] for ci in g.clips)
-        W = max(clips[ci].frame_shape[1] for ci in g.clips)
-        out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan),
-                    np.zeros((lengths[ci], *g.retina), bool)) for ci in g.clips}
-        live.append(_GroupRun(g, comp, _Lanes(order, L, lengths), H, W, out, {ci: 0.0 for ci in g.clips}))
-    if not live:
-        return results
-
-    def decode(ci, t):
-        if ci in failed:
-            return None
-        try:
-            return clips[ci].frame(t)
-        except Exception as e:  # noqa: BLE001
-            return e
-
-    def requests():
-        return sorted({(ci, t) for L in live if L.g.error is None for ci, t in L.lanes.current() if ci >= 0})
-
-    def report_fail(ci, e):
-        for L in live:
-            g = L.g
-            if ci in L.out and g.error is None and ci not in L.reported:
-                L.reported.add(ci)
-                on_fail and on_fail(g, ci, e)
-
-    pool = ThreadPoolExecutor(max_workers=threads or min(4, os.cpu_count() or 1))
-    pending = {r: pool.submit(decode, *r) for r in requests()}
-    bar = tqdm(total=sum(lengths[ci] for L in live for ci in L.g.clips), desc="batch", unit="frame",
-               disable=not progress)
-    dummy_box = np.array([0, 0, 8, 8], np.float32)
-    try:
-        while any(L.lanes.busy and L.g.error is None for L in live):
-            frames = {}
-            for r, f in pending.items():
-                fr = f.result()
-                if isinstance(fr, BaseException):
-                    failed[r[0]] = fr
-                    report_fail(r[0], fr)
-                elif fr is not None:
-                    frames[r] = fr
-            for L in live:
-                L.lanes.drop_failed(failed)
-            missing = [r for r in requests() if r not in frames]  # lanes that moved to a new clip
-            for r in missing:
-                fr = decode(*r)
-                if isinstance(fr, BaseException):
-                    failed[r[0]] = fr
-                    report_fail(r[0], fr)
-                elif fr is not None:
-                    frames[r] = fr
-            cur = {id(L): L.lanes.current() for L in live}
-            for L in live:  # advance now, so the next frames decode while this step runs
-                L.lanes.advance(failed)
-            pending = {r: pool.submit(decode, *r) for r in requests()}
-            for L in live:
-                g = L.g
-                if g.error is not None:
-                    continue
-                trk, vinit, vstep, vselect, sh = L.comp
-                lane = cur[id(L)]
-                n = len(lane)
-                if L.frames is None:  # one host buffer per group, refilled every step
-                    L.frames = np.zeros((n, L.H, L.W, 3), np.uint8)
-                batch = L.frames  # idle lanes keep stale pixels: they are masked
-                new = np.zeros(n, bool)
-                run = np.zeros(n, bool)
-                for k, (ci, t) in enumerate(lane):
-                    fr = frames.get((ci, t)) if ci >= 0 else None
-                    if fr is None or ci in failed:
-                        continue
-                    pad_into(batch[k], fr)
-                    (new if t == 0 else run)[k] = True
-                if not (new.any() or run.any()):
-                    continue
-                try:
-                    box = np.zeros((n, 4))
-                    mi = np.zeros((n, 2))
-                    cm = np.zeros((n, *g.retina), bool)
-                    if run.any():
-                        t0 = now()
-                        state, b, m, c = vstep(L.state, batch, run)
-                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
-                        dt = now() - t0
-                        if not L.stepped:  # compiled on this call: time a second (pure) call
-                            L.stepped = True
-                            g.compile_seconds += dt
-                            t0 = now()
-                            jax.block_until_ready(vstep(L.state, batch, run))
-                            dt = now() - t0
-                        g.step_seconds += dt
-                        g.frames += int(run.sum())
-                        for k in np.flatnonzero(run):
-                            L.share[lane[k][0]] += dt / run.sum()
-                        box[run], mi[run], cm[run] = b[run], m[run], c[run]
-                        L.state = state
-                    if new.any():
-                        t0 = now()
-                        b0 = np.stack([clips[ci].first_box if ok else dummy_box
-                                       for (ci, _), ok in zip(lane, new)]).astype(np.float32)
-                        hw = np.array([clips[ci].frame_shape if ok else (L.H, L.W)
-                                       for (ci, _), ok in zip(lane, new)], np.float32)
-                        s0, b, m, c = vinit(batch, b0, hw)
-                        L.state = s0 if L.state is None else vselect(new, s0, L.state)
-                        b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
-                        box[new], mi[new], cm[new] = b[new], m[new], c[new]
-                        g.init_seconds += now() - t0
-                except Exception as e:  # noqa: BLE001 - the group fails, the others go on
-                    g.error = f"{type(e).__name__}: {e}"
-                    for ci in g.clips:
-                        if ci not in failed and (g.name, clips[ci].name) not in results:
-                            on_fail and on_fail(g, ci, e)
-                    continue
-                active = new | run
-                bar.update(int(active.sum()))
-                for k in np.flatnonzero(active):
-                    ci, t = lane[k]
-                    L.out[ci][0][t] = box[k]
-                    L.out[ci][1][t] = mi[k]
-                    L.out[ci][2][t] = cm[k]
-                    if t == lengths[ci] - 1:
-                        r = BatchClipResult(L.out[ci][0], L.out[ci][1], float(L.share[ci]), g,
-                                            L.out[ci][2])
-                        results[(g.name, clips[ci].name)] = r
-                        on_done and on_done(g, ci, r)
-    finally:
-        for f in pending.values():
-            f.cancel()
-        pool.shutdown(wait=True)
-        bar.close()
-    return results
 
 
 def run_batch(clips: Sequence[Clip], config: TrackerConfig | None = None, *, name: str = "drasiw",
