@@ -1,10 +1,11 @@
-"""Timing helpers shared by the benchmark scripts (median of repeated, synchronised calls)."""
+"""Timing helpers shared by the benchmark scripts (median latency of repeated, synchronised calls; the
+clock is jwnn.timing's, fps of whole clips follow its rule)."""
 from __future__ import annotations
-
-import time
 
 import jax
 import numpy as np
+
+from jwnn.timing import now
 
 
 def median_ms(fn, *args, reps: int = 200, warmup: int = 3) -> float:
@@ -13,7 +14,7 @@ def median_ms(fn, *args, reps: int = 200, warmup: int = 3) -> float:
         jax.block_until_ready(fn(*args))
     times = np.empty(reps)
     for i in range(reps):
-        t0 = time.perf_counter()
+        t0 = now()
         jax.block_until_ready(fn(*args))
-        times[i] = time.perf_counter() - t0
+        times[i] = now() - t0
     return float(np.median(times) * 1e3)

@@ -53,6 +53,7 @@ class TrackResult(NamedTuple):
 
 
 IMAGE_FIELDS = ("mental", "retina", "response_map", "support")
+SCAN_MAX_BYTES = 2**31  # path="auto" takes the scan for in-memory frames up to this size
 
 
 def outputs_for(keep_images: bool = True, outputs=None) -> frozenset:
@@ -70,7 +71,8 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     ``path``: ``"scan"`` runs frames 1..T-1 as one compiled ``lax.scan`` (no host round trip a frame;
     the clip's frames must be one in-memory uint8 array ``[T, H, W, 3]`` and the filter jittable);
     ``"host"`` steps a frame at a time (streams, video files, host filters); ``"auto"`` (default)
-    takes the scan when it can. Both give the same boxes bit for bit (:mod:`jwnn.track.engine`).
+    takes the scan when it can (frames up to :data:`SCAN_MAX_BYTES`). Both give the same boxes bit for
+    bit (:mod:`jwnn.track.engine`).
 
     A frame after frame 0 that cannot be read (:class:`~jwnn.errors.FrameError`) ends the track
     there: the result holds the frames before it and ``failure = {"frame": i, "error": ...}``.
@@ -83,6 +85,8 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     if path not in ("auto", "scan", "host"):
         raise ValueError(f"path must be 'auto', 'scan' or 'host'; got {path!r}")
     scannable = engine.in_memory(clip) and config.make_filter().jittable
+    if path == "auto":  # a huge array is better streamed than copied whole to the device
+        scannable = scannable and clip.frames.nbytes <= SCAN_MAX_BYTES
     if path == "scan" and not scannable:
         raise ValueError(f"clip {clip.name!r}: the scan path needs in-memory uint8 frames [T, H, W, 3] and a "
                          "jittable filter (GrabCut runs on the host); use path='host' or 'auto'")
