@@ -23,7 +23,7 @@ Prints one JSON line. The CPU may be shared with other work: the figures are ind
 
 Measured (2 cores shared by other work, 16 clips x 40 frames padded to 854 x 640): the paper preset's
 integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
-0.46x in chunks of 2 or 4: each lane's memory and frame rows leave the caches); the default's
+0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
 frame (the batched step is several times slower than one clip's), and its float scores may be summed
 in another order under ``vmap`` (boxes can then differ from the clip alone after a near tie).
