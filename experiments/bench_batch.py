@@ -1,4 +1,5 @@
-"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone; 4 fake devices vs 1.
+"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone (the scan path and the lane
+scheduler); 4 fake devices vs 1.
 
     python experiments/bench_batch.py [--clips ../shared/clips] [--n-clips 16] [--frames 40]
 
@@ -7,13 +8,25 @@ fewer; the generated dough clip when the folder is absent) are decoded into memo
 tracking is timed. All runs use the default TrackerConfig and one common retina grid (the median of
 the clips' own grids), so they share one compiled step:
 
+- scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
+  as one ``lax.scan`` (``jwnn.track.engine.scan_clip``) vs all of them as the scan vmapped over clips
+  (``scan_clips``), all at once and in chunks of ``--lanes`` clips, total frames/s (keys: lanes), and
+  whether the batched boxes equal the clip's boxes alone;
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
-  (both ``--repeats`` times, interleaved, the best of each reported);
+  (all ``--repeats`` times, interleaved, the best of each reported; fps by :mod:`jwnn.timing`);
 - devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
   on 4 devices and on 1 and compares every box and MI centre.
 
+``--preset paper`` runs the papers' tracker instead of the default; ``--no-lanes`` only the scan path.
 Prints one JSON line. The CPU may be shared with other work: the figures are indicative.
+
+Measured (2 cores shared by other work, 16 clips x 40 frames padded to 854 x 640): the paper preset's
+integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
+0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
+``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
+frame (the batched step is several times slower than one clip's), and its float scores may be summed
+in another order under ``vmap`` (boxes can then differ from the clip alone after a near tie).
 """
 from __future__ import annotations
 
@@ -64,7 +77,42 @@ def alone_fps(clips, config, grid, repeats=1):
             np.asarray(o.box)  # the host needs each box, as in the harness
         seconds += time.perf_counter() - t0
         frames += len(c) - 1
-    return frames / seconds
+    from jwnn import timing
+
+    return timing.fps(frames, seconds)
+
+
+def padded(clips):
+    """``[B, T, H, W, 3]`` frames edge-padded to the largest size, ``[B, 4]`` first boxes, ``[B, 2]`` real sizes."""
+    from jwnn.evaluate.batch import pad_into
+
+    H = max(c.frame_shape[0] for c in clips)
+    W = max(c.frame_shape[1] for c in clips)
+    T = min(len(c) for c in clips)
+    out = np.zeros((len(clips), T, H, W, 3), np.uint8)
+    for k, c in enumerate(clips):
+        for t in range(T):
+            pad_into(out[k, t], c.frames[t])
+    return out, np.stack([c.first_box for c in clips]), np.array([c.frame_shape for c in clips], np.float32)
+
+
+def scan_runs(clips, config, grid, repeats, lanes):
+    """Best total frames/s of one clip alone and of all of them batched, both through the scan path,
+    and whether the batched boxes equal each clip's alone."""
+    from jwnn.track import engine
+    from jwnn.track.tracker import BOX_ONLY
+
+    frames, boxes, hw = padded(clips)
+    one, many = [], {L: [] for L in lanes}
+    for _ in range(repeats):
+        a = engine.scan_clip(config, frames[0], boxes[0], BOX_ONLY, grid, hw[0])
+        one.append(a.timing.fps)
+        for L in lanes:
+            b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
+            many[L].append(b.timing.fps)
+    same = all(np.array_equal(engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k]).outputs.box,
+                              b.outputs.box[k]) for k in range(min(len(clips), 4)))
+    return max(one), {L: max(v) for L, v in many.items()}, same, one, many
 
 
 def batch_run(clips, config, grid, devices=None):
@@ -73,7 +121,9 @@ def batch_run(clips, config, grid, devices=None):
     groups = batch.plan_groups(clips, config, grid=grid)
     res = batch.run_groups(clips, groups, devices=devices, progress=False)
     g = groups[0]
-    return res, g.frames / g.step_seconds, g
+    from jwnn import timing
+
+    return res, timing.fps(g.frames, g.step_seconds), g
 
 
 def devices_check(args) -> dict:
@@ -93,7 +143,7 @@ def setup(args):
     from jwnn.evaluate import batch
     from jwnn.track import TrackerConfig
 
-    config = TrackerConfig()
+    config = TrackerConfig.paper() if args.preset == "paper" else TrackerConfig()
     clips = load(Path(args.clips), args.n_clips, args.frames)
     grid = batch.common_retina(config, clips, "median")
     return config, clips, grid
@@ -106,6 +156,9 @@ def main():
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
+    ap.add_argument("--preset", choices=("default", "paper"), default="default")
+    ap.add_argument("--lanes", default="2,4", help="clips per vmapped scan to try besides all of them")
+    ap.add_argument("--no-lanes", action="store_true", help="only the scan path (skip the lane scheduler and the devices check)")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.devices_check:
@@ -114,6 +167,17 @@ def main():
     import jax
 
     config, clips, grid = setup(args)
+    lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
+    scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats, lanes)
+    scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+            "scan_fps_one_clip": round(scan_one, 1),
+            "scan_fps_batch_total": {L: round(v, 1) for L, v in scan_many.items()},
+            "scan_ratio": {L: round(v / scan_one, 3) for L, v in scan_many.items()},
+            "scan_batch_equals_alone": scan_same, "scan_one_runs": [round(v, 1) for v in one_runs],
+            "scan_batch_runs": {L: [round(v, 1) for v in vs] for L, vs in many_runs.items()}}
+    if args.no_lanes:
+        print(json.dumps(scan))
+        return
     alone, batched = [], []
     for _ in range(args.repeats):  # interleaved; the best of each (the CPU is shared)
         alone.append(alone_fps(clips[: args.alone_clips], config, grid))
@@ -124,12 +188,13 @@ def main():
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env.setdefault("JAX_PLATFORMS", "cpu")
     p = subprocess.run([sys.executable, __file__, "--devices-check", "--clips", args.clips, "--n-clips",
-                        str(args.n_clips), "--frames", str(args.frames)], env=env, capture_output=True, text=True)
+                        str(args.n_clips), "--frames", str(args.frames), "--preset", args.preset], env=env, capture_output=True, text=True)
     dev = json.loads(p.stdout.split("RESULT", 1)[1]) if "RESULT" in p.stdout else {"error": p.stderr[-2000:]}
     print(json.dumps({
-        "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+        **scan,
         "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
-        "devices": jax.device_count(), "fps_one_clip_alone": round(fps_alone, 1),
+        "devices": jax.device_count(),
+        "fps_one_clip_alone": round(fps_alone, 1),
         "fps_batch_total": round(fps_batch, 1), "ratio": round(fps_batch / fps_alone, 3),
         "fps_alone_runs": [round(v, 1) for v in alone], "fps_batch_runs": [round(v, 1) for v in batched],
         "four_devices": dev,
