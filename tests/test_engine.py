@@ -46,8 +46,12 @@ def test_vmapped_batch_equals_each_clip_alone(cfg):
     alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
     batch = track_batch(clips, cfg)
     for a, b in zip(alone, batch):
-        assert np.array_equal(a.boxes, b.boxes)
-        assert np.array_equal(a.outputs.mi_centre, b.outputs.mi_centre)
+        if cfg is PAPER:  # integer counts: bit for bit
+            assert np.array_equal(a.boxes, b.boxes)
+            assert np.array_equal(a.outputs.mi_centre, b.outputs.mi_centre)
+        else:  # float scores, a lost clip in the batch: another program may sum them in another order
+            assert np.allclose(a.boxes, b.boxes, atol=1e-4)
+            assert np.allclose(a.outputs.mi_centre, b.outputs.mi_centre, atol=1e-4)
         assert np.array_equal(a.outputs.mask, b.outputs.mask)
 
 
@@ -127,3 +131,16 @@ def test_batch_in_chunks_of_lanes_equals_all_at_once():
     chunks = engine.scan_clips(PAPER, frames, boxes, lanes=2)  # 2 + 1 (filled up with a copy)
     assert np.array_equal(whole.outputs.box, chunks.outputs.box) and chunks.timing.clips == 3
     assert chunks.timing.stepped == 15
+
+
+def test_batched_step_scans_only_when_a_clip_is_lost_and_equals_vmap():
+    from test_default_tracker import occlusion_clip
+
+    lost = occlusion_clip()  # the target hides for 10 frames: the tracker is lost, then scans
+    other = Clip("shifted", np.roll(lost.load_all(), 7, axis=2), lost.boxes + np.float32([7, 0, 0, 0]), lost.valid)
+    cfg = TrackerConfig()
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in (lost, other)]
+    assert alone[0].outputs.learned.size and not alone[0].outputs.learned[16:25].any()  # it did get lost
+    batch = track_batch([lost, other], cfg)
+    for a, b in zip(alone, batch):
+        assert np.allclose(a.boxes, b.boxes, atol=1e-3)  # float scores: vmap may sum in another order

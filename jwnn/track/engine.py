@@ -156,7 +156,11 @@ def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
     def run(s, fs):
         return jax.lax.scan(trk.step, s, fs)
 
-    fn = jax.vmap(run) if batched else run
+    def run_batched(s, fs):  # [B, T, ...] frames: a scan over time of the batched step, clip axis first again
+        s, outs = jax.lax.scan(trk.batch_step, s, jnp.swapaxes(fs, 0, 1))
+        return s, jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), outs)
+
+    fn = run_batched if batched and trk.batch_step is not None else jax.vmap(run) if batched else run
     exe = jax.jit(fn).lower(state, frames).compile()
     if len(_SCANS) >= 16:
         _SCANS.pop(next(iter(_SCANS)))

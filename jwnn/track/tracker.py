@@ -124,6 +124,7 @@ class DRASiWTracker(NamedTuple):
     output: Callable  # output(state) -> StepOutput of the current memory (frame 0)
     jittable: bool  # False when the filter runs on the host (GrabCut, via pure_callback)
     outputs: frozenset = ALL_OUTPUTS  # the optional StepOutput fields its step computes
+    batch_step: Callable | None = None  # batch_step(states, frames): ``step`` over a leading clip axis
 
 
 def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
@@ -551,16 +552,21 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         return (jnp.zeros((), bool), state.pos, score, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
                 jnp.zeros((), jnp.float32))
 
-    def step(state, frame):
+    def step(state, frame, scanning=True):
+        """One frame; ``scanning=False`` (static) leaves the lost-target scan out, which is what
+        :func:`step` does anyway for a state that is not lost."""
         table = score_table(state.counters)  # [N, 2**n] (two-class; None for the single memory), once a step
         tracked, out = follow(state, frame, table)
         if not config.recover:
             return tracked, out
         tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
         # the tiles only while lost; the branches exchange small arrays only (a cond over the whole
-        # state and output cost a millisecond a frame); under vmap both run and one is selected
-        found, jump, score, shift, win, best = jax.lax.cond(state.lost, scan, not_lost, state, frame,
-                                                            out.response * num, table)
+        # state and output cost a millisecond a frame); under vmap both would run (batch_step)
+        if scanning:
+            found, jump, score, shift, win, best = jax.lax.cond(state.lost, scan, not_lost, state, frame,
+                                                                out.response * num, table)
+        else:
+            found, jump, score, shift, win, best = not_lost(state, frame, out.response * num, table)
         jumped = tracked._replace(pos=jump, velocity=jnp.zeros(2, jnp.float32), lost=jnp.zeros((), bool),
                                   lost_frames=jnp.zeros((), jnp.int32), size=state.size)
         new = jax.tree.map(lambda x, y: jnp.where(found, x, y), jumped, tracked)
@@ -570,7 +576,18 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         out = jax.lax.cond(found, at_jump, lambda: out)
         return new, out
 
-    return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable, outputs)
+    def batch_step(states, frames):
+        """``step`` over a leading clip axis. Under ``vmap`` a ``cond`` on each clip's lost flag
+        becomes a select that scans the frame for every clip every frame; here the scan runs (for
+        every clip) only on frames where some clip is lost, and a clip that is not lost takes the
+        not-lost branch either way, so the result is ``vmap(step)``'s."""
+        if not config.recover:
+            return jax.vmap(step)(states, frames)
+        return jax.lax.cond(jnp.any(states.lost), jax.vmap(step), jax.vmap(lambda a, b: step(a, b, False)),
+                            states, frames)
+
+    return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable, outputs,
+                         batch_step)
 
 
 def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
