@@ -1,5 +1,6 @@
 """Speed of the whole DRASiW tracker, the ``paper`` preset and the default: one compiled step, and
-``track`` on the built-in clip decoded into memory, through the host loop (a step call a frame) and
+``track`` on the built-in clip decoded into memory (and the step with only the outputs the harness
+scores, ``eval_step_ms``: box, MI centre, mask), through the host loop (a step call a frame) and
 through the scan path (the clip as one ``lax.scan``), ``--repeats`` times interleaved, the best of each
 (fps by the one rule of :mod:`jwnn.timing`: frames stepped after the first / seconds stepping them,
 compile and decode apart; both paths give the same boxes, checked here). Prints one JSON line. The
@@ -28,6 +29,7 @@ from _timing import median_ms
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
 from jwnn.track import TrackerConfig, build, track
+from jwnn.track.tracker import EVAL_OUTPUTS
 
 
 def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dict:
@@ -39,6 +41,10 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dic
     compile_s = time.perf_counter() - t0
     state, _ = trk.step(state, f1)
     step_ms = median_ms(trk.step, state, f1, reps=reps)
+    lean = build(cfg, retina, outputs=EVAL_OUTPUTS)  # what the harness asks for (box, MI centre, mask)
+    lean_state = lean.init(f0, box)
+    lean_state, _ = lean.step(lean_state, f1)
+    eval_ms = median_ms(lean.step, lean_state, f1, reps=reps)
     fps = {"host": [], "scan": []}
     boxes = {}
     for _ in range(repeats):  # interleaved: the shared CPU's load hits both alike
@@ -49,6 +55,7 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dic
     host, scan = max(fps["host"]), max(fps["scan"])
     return {
         "retina": list(retina), "step_ms": step_ms, "step_fps": 1e3 / step_ms, "step_compile_s": compile_s,
+        "eval_step_ms": eval_ms, "eval_step_fps": 1e3 / eval_ms,
         "track_host_fps": host, "track_scan_fps": scan, "scan_over_host": scan / host,
         "same_boxes": bool(np.array_equal(boxes["host"], boxes["scan"])),
         "track_host_runs": [round(v, 1) for v in fps["host"]], "track_scan_runs": [round(v, 1) for v in fps["scan"]],
