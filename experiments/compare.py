@@ -1,28 +1,85 @@
-"""Issue 6's comparison: DRASiW (default and the best sweep setting) vs the HIOB-style CNN tracker
-(HGC and LCC) vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on
+"""The comparison of issues 6 and 15: DRASiW (the default and the papers' tracker) vs the HIOB-style
+CNN tracker vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on
 the same frames.
 
-    python experiments/compare.py [--clips ../shared/clips] [--frames 30] [--only clipA,clipB]
-                                  [--out experiments/out/compare]
-                                  [--trackers drasiw,drasiw-best,hiob-hgc,hiob-lcc,nano,MIL,KCF,CSRT]
+    python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
+                                  [--out experiments/out/compare] [--threads 1]
+                                  [--trackers drasiw,drasiw-paper,nano,KCF,MIL,CSRT,hiob-hgc@s=200]
 
-``--frames N`` cuts every clip to its first N frames for EVERY tracker (the HIOB-style tracker runs
-at about 1 frame/s at s = 368 on a 2-core CPU, so all 2056 frames would take hours); 0 = whole clips.
-The best DRASiW setting is read from experiments/evaluate_all.py's sweep (``--best-from``) when it
-exists. Writes report.{json,md} and plots into ``--out`` (resumable: finished clips are skipped),
-prints the table of precision@20, AUC, SR, TE, fps and the DRASiW / HIOB frames-per-second ratio.
+A tracker is a registry name (``jwnn eval --list``), ``drasiw-best`` (the best sweep setting of
+experiments/evaluate_all.py, read from ``--best-from``), or ``name@key=value[,key=value]``: the
+registry tracker with those settings (numbers are parsed), reported as ``name-keyvalue``
+(``hiob-hgc@s=200`` -> ``hiob-hgc-s200``). Trackers run one after the other, fast ones first by
+the default order, so a partial run has every cheap tracker complete.
+
+``--frames N`` cuts every clip to its first N frames for EVERY tracker; 0 = whole clips. Writes
+report.{json,md} and compare.json (the table, the code version, the machine, what was skipped) into
+``--out``; resumable (finished clips are skipped, settings are checked), so the same command
+continues an interrupted run. ``--threads N`` (default 1) caps XLA's and OpenCV's threads so a
+background run leaves the other cores alone; fps are measured under that cap.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
+import subprocess
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-DEFAULT_TRACKERS = "drasiw,drasiw-best,hiob-hgc,hiob-lcc,nano,MIL,KCF,CSRT"
+DEFAULT_TRACKERS = "drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200"
+KEYS = ("precision20", "auc", "sr", "te", "fps")
+
+
+def single_thread_env(threads: int) -> None:
+    """Cap XLA's, BLAS's and OpenMP's threads at ``threads`` (before jax is imported)."""
+    if threads == 1:
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                                   + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1").strip()
+    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[k] = str(threads)
+
+
+def code_version() -> str:
+    """``git describe --always --dirty`` of this checkout (the short hash, "-dirty" with local changes)."""
+    try:
+        return subprocess.run(["git", "describe", "--always", "--dirty"], cwd=REPO, capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()}"
+
+
+def parse_tracker(spec: str) -> tuple[str, str, dict]:
+    """``"name@k=v,k2=v2"`` -> (registry name, report name, settings); numbers are parsed."""
+    if "@" not in spec:
+        return spec, spec, {}
+    base, _, rest = spec.partition("@")
+    settings = {}
+    for kv in rest.split(","):
+        k, eq, v = kv.partition("=")
+        if not eq or not k:
+            raise SystemExit(f"tracker {spec!r}: expected name@key=value[,key=value]; got {kv!r}")
+        try:
+            settings[k] = json.loads(v)
+        except json.JSONDecodeError:
+            settings[k] = v
+    return base, base + "".join(f"-{k}{v}" for k, v in settings.items()), settings
 
 
 def best_setting(path: Path):
@@ -36,21 +93,38 @@ def best_setting(path: Path):
     return TrackerConfig.from_dict(best["config"]) if best else None
 
 
+def table(rep: dict) -> list[str]:
+    lines = ["| tracker | precision@20 | AUC | SR | TE (px) | fps | clips |", "|---|---|---|---|---|---|---|"]
+    from jwnn.evaluate import report
+
+    for t, rows in rep.items():
+        o = rows["_overall"]
+        lines.append(f"| {t} | " + " | ".join(report._fmt(o[k], k) for k in KEYS) + f" | {o['clips']} |")
+    return lines
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--clips", default=str(REPO.parent / "shared" / "clips"))
     ap.add_argument("--out", default=str(REPO / "experiments" / "out" / "compare"))
-    ap.add_argument("--frames", type=int, default=30, help="first N frames of every clip (0: all)")
+    ap.add_argument("--frames", type=int, default=0, help="first N frames of every clip (0: all)")
     ap.add_argument("--trackers", default=DEFAULT_TRACKERS)
     ap.add_argument("--only", default="", help="comma-separated clip names (default: every clip)")
     ap.add_argument("--best-from", default=str(REPO / "experiments" / "out" / "evaluate_all"))
+    ap.add_argument("--threads", type=int, default=1, help="XLA / OpenCV / BLAS threads (0: leave as is)")
+    ap.add_argument("--report-only", action="store_true", help="rewrite the reports from the results so far")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
+    if args.threads:
+        single_thread_env(args.threads)
 
+    import cv2
+
+    if args.threads:
+        cv2.setNumThreads(args.threads)
     from jwnn.clips import list_clips
     from jwnn.evaluate import registry, report, runner
     from jwnn.evaluate.adapters import DrasiwAdapter
-    from jwnn.track import TrackerConfig
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,40 +138,53 @@ def main():
         clips = [c.subclip(0, min(args.frames, len(c)), name=c.name) for c in clips]
     best = best_setting(Path(args.best_from))
     entries, skipped = [], {}
-    for name in args.trackers.split(","):
-        if name == "drasiw-best":
+    for spec in args.trackers.split(","):
+        base, name, settings = parse_tracker(spec)
+        if base == "drasiw-best":
             if best is None:
                 skipped[name] = f"no sweep result under {args.best_from} (run experiments/evaluate_all.py)"
             else:
-                entries.append((name, lambda: DrasiwAdapter(best, name="drasiw-best")))
+                entries.append((name, lambda: DrasiwAdapter(best, name="drasiw-best"), best))
             continue
-        if name == "drasiw":
-            entries.append((name, lambda: DrasiwAdapter(TrackerConfig(), name="drasiw")))
-            continue
-        why = registry.get(name).missing()
+        why = registry.get(base).missing(settings or None)
         if why:
             skipped[name] = why
             continue
-        entries.append((registry.get(name).name, lambda n=name: registry.make(n)))
+        entries.append((name, lambda b=base, c=settings, n=name: _named(registry.make(b, config=c or None), n),
+                        settings or None))
     for name, why in skipped.items():
         print(f"skipping {name}: {why}", file=sys.stderr)
-    for entry in entries:  # one tracker at a time so the report can be rewritten as each finishes
-        runner.run([entry], clips, out, progress=not args.quiet)
-        report.write_report(out, title=f"compare (first {args.frames or 'all'} frames)", per_clip_plots=False)
-    rep = report.write_report(out, title=f"compare (first {args.frames or 'all'} frames)")
-    keys = ("precision20", "auc", "sr", "te", "fps")
-    lines = ["| tracker | precision@20 | AUC | SR | TE (px) | fps | clips |", "|---|---|---|---|---|---|---|"]
-    for t, rows in rep.items():
-        o = rows["_overall"]
-        lines.append(f"| {t} | " + " | ".join(report._fmt(o[k], k) for k in keys) + f" | {o['clips']} |")
+    title = f"compare ({'first ' + str(args.frames) if args.frames else 'all'} frames)"
+    if not args.report_only:
+        for entry in entries:  # one tracker at a time so the report can be rewritten as each finishes
+            runner.run([entry], clips, out, progress=not args.quiet)
+            report.write_report(out, title=title, per_clip_plots=False)
+    rep = report.write_report(out, title=title, per_clip_plots=False)
+    names = [c.name for c in clips]
+    missing = {t: sorted(set(names) - {c for c, r in rows.items() if not c.startswith("_") and "error" not in r})
+               for t, rows in rep.items()}
+    missing.update({n: names for n, _, _ in entries if n not in rep})
     fps = {t: rows["_overall"]["fps"] for t, rows in rep.items()}
-    ratios = {f"{d}/{h}": fps[d] / fps[h] for d in fps if d.startswith("drasiw") for h in fps
+    ratios = {f"{d}/{h}": fps[d] / fps[h] for d in fps if not d.startswith("hiob") for h in fps
               if h.startswith("hiob") and fps[h]}
-    summary = {"frames_per_clip": args.frames, "skipped": skipped, "load_failures": failed,
-               "best_setting": best.to_dict() if best else None, "fps_ratio_drasiw_over_hiob": ratios}
+    summary = {"code_version": code_version(), "machine": machine(), "threads": args.threads,
+               "frames_per_clip": args.frames, "clips": names, "trackers": [n for n, _, _ in entries],
+               "skipped": skipped, "load_failures": failed, "missing_clips": {t: m for t, m in missing.items() if m},
+               "complete": not any(missing.values()) and not skipped,
+               "overall": {t: rows["_overall"] for t, rows in rep.items()},
+               "best_setting": best.to_dict() if best else None, "fps_ratio_over_hiob": ratios}
     (out / "compare.json").write_text(json.dumps(summary, indent=1, default=float))
-    print("\n".join(lines))
-    print(json.dumps(summary["fps_ratio_drasiw_over_hiob"]))
+    print("\n".join(table(rep)))
+    print(json.dumps({"complete": summary["complete"], "missing_clips": summary["missing_clips"]}))
+
+
+def _named(tracker, name: str):
+    """Report ``tracker`` under ``name`` (a tracker with settings given on the command line)."""
+    try:
+        tracker.name = name
+    except AttributeError:
+        pass
+    return tracker
 
 
 if __name__ == "__main__":
