@@ -115,6 +115,7 @@ def main():
     ap.add_argument("--report-only", action="store_true", help="rewrite the reports from the results so far")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
+    version = code_version()  # of the code this process imports (before any later edit of the checkout)
     if args.threads:
         single_thread_env(args.threads)
 
@@ -167,7 +168,7 @@ def main():
     fps = {t: rows["_overall"]["fps"] for t, rows in rep.items()}
     ratios = {f"{d}/{h}": fps[d] / fps[h] for d in fps if not d.startswith("hiob") for h in fps
               if h.startswith("hiob") and fps[h]}
-    summary = {"code_version": code_version(), "machine": machine(), "threads": args.threads,
+    summary = {"code_version": version, "machine": machine(), "threads": args.threads,
                "frames_per_clip": args.frames, "clips": names, "trackers": [n for n, _, _ in entries],
                "skipped": skipped, "load_failures": failed, "missing_clips": {t: m for t, m in missing.items() if m},
                "complete": not any(missing.values()) and not skipped,
