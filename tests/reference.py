@@ -346,3 +346,44 @@ def ref_upsample(cells, box, H: int, W: int, mode: str) -> np.ndarray:
                         val += wu * wv * a[clamp(u0 + du, h), clamp(v0 + dv, w)]
                 out[i, j] = val > 0.5
     return out
+
+
+# ---------------------------------------------------------------- the weightless head on CNN features (hiob-wnn)
+
+
+def ref_thermometer_thresholds(feats, levels: int) -> np.ndarray:
+    """``[C, L]``: per channel, numpy's quantiles at (l + 1) / (L + 1) of its values."""
+    x = np.asarray(feats, np.float64).reshape(-1, feats.shape[-1])
+    return np.array([[np.quantile(x[:, c], (l + 1) / (levels + 1)) for l in range(levels)]
+                     for c in range(x.shape[1])])
+
+
+def ref_thermometer(feats, thr) -> np.ndarray:
+    """Bit c * L + l of every cell is feats[..., c] > thr[c, l]."""
+    f = np.asarray(feats)
+    c_n, levels = thr.shape
+    out = np.zeros(f.shape[:-1] + (c_n * levels,), bool)
+    for idx in np.ndindex(*f.shape[:-1]):
+        for c in range(c_n):
+            for l in range(levels):
+                out[idx + (c * levels + l,)] = f[idx + (c,)] > thr[c, l]
+    return out
+
+
+def ref_cell_addresses(bits, cells, patch: int, msb=True) -> np.ndarray:
+    """``[N, m, m]``: the retina of patch x patch cells centred on every cell (zeros beyond the grid)."""
+    m = bits.shape[0]
+    p = patch // 2
+    padded = np.zeros((m + 2 * p, m + 2 * p, bits.shape[2]), np.int64)
+    padded[p:p + m, p:p + m] = bits
+    out = np.zeros((len(cells), m, m), np.int64)
+    for i in range(m):
+        for j in range(m):
+            out[:, i, j] = ref_addresses(padded[i:i + patch, j:j + patch].reshape(-1), cells, msb)
+    return out
+
+
+def ref_masked_frequencies(addr, cells, locations: int) -> np.ndarray:
+    """ref_frequencies of the cells where ``cells`` is True (zeros when none); ``addr [N, m, m]``."""
+    kept = np.asarray(addr).reshape(addr.shape[0], -1).T[np.asarray(cells).reshape(-1)]
+    return ref_frequencies(kept, locations) if len(kept) else np.zeros((addr.shape[0], locations))

@@ -6,7 +6,9 @@ Built in: ``drasiw`` (the default DRASiW tracker; settings as a TrackerConfig or
 ``nano`` (NanoTrack through ``cv2.TrackerNano``; settings ``model_dir`` / ``backbone`` / ``neckhead``,
 available when its two ONNX files are found with the right sha256: :mod:`jwnn.baselines.nanotrack`)
 and, when :mod:`jwnn.baselines.hiob` imports, its presets ``hiob``, ``hiob-none``, ... (available
-when the VGG16 weights are installed). Names are matched case-insensitively.
+when the VGG16 weights are installed) and the weightless-head presets ``hiob-wnn`` (VGG16 conv4_3 +
+conv5_3), ``hiob-wnn-conv3`` (VGG16 cut at conv3_3) and ``hiob-wnn-nano`` (NanoTrack's backbone,
+available when its ONNX file is found). Names are matched case-insensitively.
 """
 from __future__ import annotations
 
@@ -90,6 +92,13 @@ try:  # the HIOB-style baseline is optional (another module; its weights are an 
             _preset,
             (lambda p: lambda config=None, seed=0, name=None: _hiob.make_hiob(p, seed=seed, **(config or {})))(_preset),
             _hiob_missing,
+            "hiob",
+        ))
+    for _preset in _hiob.WNN_PRESETS:  # HIOB with a weightless head (VGG16, conv3_3 or NanoTrack features)
+        register(TrackerSpec(
+            _preset,
+            (lambda p: lambda config=None, seed=0, name=None: _hiob.make_hiob_wnn(p, seed=seed, **(config or {})))(_preset),
+            (lambda p: lambda config=None: _hiob.wnn_missing(p))(_preset),
             "hiob",
         ))
 except Exception as e:  # noqa: BLE001 - any failure to import means: not available, say why

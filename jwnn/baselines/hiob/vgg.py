@@ -106,12 +106,27 @@ def vgg_conv4_conv5(params: VggParams, x):
     return conv4, x
 
 
-def feature_size(s: int) -> int:
-    """Side of conv4_3 (and of the mask) for an ``s x s`` input: three 'SAME' pools."""
+def feature_size(s: int, pools: int = 3) -> int:
+    """Side of conv4_3 (and of the mask) for an ``s x s`` input: three 'SAME' pools (``pools=2``:
+    conv3_3's side)."""
     m = s
-    for _ in range(3):
+    for _ in range(pools):
         m = -(-m // 2)
     return m
+
+
+def vgg_conv3(params: VggParams, rgb):
+    """RGB 0-255 ``[B, s, s, 3]`` -> conv3_3 ``[B, s/4, s/4, C3]`` (stride 4): VGG16 cut after its
+    third block (the first three blocks of ``params``; the rest is not run)."""
+    if len(params.blocks) < 3:
+        raise ValueError(f"conv3_3 needs the first 3 VGG blocks; got {len(params.blocks)}")
+    x = preprocess(rgb)
+    for bi, block in enumerate(params.blocks[:3]):
+        for w, b in block:
+            x = conv3x3_relu(x, w, b)
+        if bi < 2:
+            x = max_pool2(x)
+    return x
 
 
 def vgg_features(params: VggParams, rgb):
