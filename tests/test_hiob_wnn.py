@@ -177,6 +177,7 @@ def test_config_and_presets():
     assert set(WNN_PRESETS) == {"hiob-wnn", "hiob-wnn-conv3", "hiob-wnn-nano"}
     assert make_hiob_wnn("hiob-wnn").config.m == 25 and make_hiob_wnn("hiob-wnn-conv3").config.m == 25
     assert make_hiob_wnn("hiob-wnn-nano").config.m == 16
+    assert make_hiob_wnn("hiob-wnn").rule.band == (-float("inf"), float("inf"))  # learns every frame
     assert make_hiob_wnn("hiob-wnn", levels=3).config.levels == 3
     with pytest.raises(ValueError, match="unknown hiob-wnn preset"):
         make_hiob_wnn("hiob-wnn-resnet")

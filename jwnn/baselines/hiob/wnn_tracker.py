@@ -49,11 +49,11 @@ class WnnConfig:
     sel_init_std: float = 1e-7
     sigma_init: float = 0.6
     levels: int = 2
-    patch: int = 3
+    patch: int = 1
     n: int = 8
     margin: float = 1.0
-    rate: float = 0.2
-    surround_rate: float = 0.2
+    rate: float = 0.05
+    surround_rate: float = 0.05
     eps: float = 0.01
     clip: float = 4.0
     mask_scale: float = 1.0
@@ -253,11 +253,14 @@ class HiobWnnTracker:
         return box.copy()
 
 
-# name -> keywords (the backbones at the SROI side that gives each its grid)
+# name -> keywords. Learning is one counting step, so every frame updates (HIOB's "full" rule) at a
+# forgetting rate of 0.05; settings picked on the first 80 frames of 6 of the shared clips (Crossing,
+# bag, Freeman1, dog, MotorRolling, parkour) with the nano backbone, a light tuning: see
+# experiments/results/compare.md. s: the SROI side giving each backbone its grid (25, 25, 16 cells).
 WNN_PRESETS: dict[str, dict] = {
-    "hiob-wnn": dict(backbone="vgg16", s=200),
-    "hiob-wnn-conv3": dict(backbone="conv3", s=100),
-    "hiob-wnn-nano": dict(backbone="nano", s=256),
+    "hiob-wnn": dict(backbone="vgg16", s=200, strategy="full"),
+    "hiob-wnn-conv3": dict(backbone="conv3", s=100, strategy="full"),
+    "hiob-wnn-nano": dict(backbone="nano", s=256, strategy="full"),
 }
 
 
