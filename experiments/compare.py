@@ -1,10 +1,10 @@
 """The comparison of issues 6 and 15: DRASiW (the default and the papers' tracker) vs the HIOB-style
-CNN tracker vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on
-the same frames.
+CNN tracker (and HIOB with a weightless head, ``hiob-wnn*``, via ``--trackers``) vs NanoTrack (a small
+Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
                                   [--out experiments/out/compare] [--threads 1]
-                                  [--trackers drasiw,drasiw-paper,nano,KCF,MIL,CSRT,hiob-hgc@s=200]
+                                  [--trackers drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200]
 
 A tracker is a registry name (``jwnn eval --list``), ``drasiw-best`` (the best sweep setting of
 experiments/evaluate_all.py, read from ``--best-from``), or ``name@key=value[,key=value]``: the
