@@ -103,6 +103,65 @@ def table(rep: dict) -> list[str]:
     return lines
 
 
+def same_frames(rep: dict, a: str, b: str) -> dict | None:
+    """``a`` against ``b`` on the clips both completed: the mean AUC / precision@20 / SR / fps of each
+    over those clips, ``auc_difference`` (a - b) and ``speedup`` (a's fps / b's); None when they
+    share no clip."""
+    import numpy as np
+
+    ok = lambda t: {c for c, r in rep[t].items() if not c.startswith("_") and "error" not in r}
+    common = sorted(ok(a) & ok(b))
+    if not common:
+        return None
+    mean = lambda t, k: float(np.nanmean([np.nan if rep[t][c][k] is None else rep[t][c][k] for c in common]))
+    out = {"clips": common, "frames": int(sum(rep[a][c]["frames"] for c in common))}
+    for k in ("auc", "precision20", "sr", "fps"):
+        out[k] = {a: mean(a, k), b: mean(b, k)}
+    out["auc_difference"] = out["auc"][a] - out["auc"][b]
+    out["speedup"] = out["fps"][a] / out["fps"][b] if out["fps"][b] else float("nan")
+    return out
+
+
+def markdown(summary: dict, rep: dict) -> str:
+    """compare.md: the overall table, the weightless head against HIOB on the same frames, AUC per
+    clip, what is missing and how to resume."""
+    from jwnn.evaluate import report
+
+    state = ("complete: every tracker on every clip" if summary["complete"] else
+             "**PARTIAL**: " + "; ".join(
+                 f"{t} lacks " + ("every clip" if len(m) == len(summary["clips"]) else
+                                  f"{len(m)} of {len(summary['clips'])} clips ({', '.join(m)})")
+                 for t, m in summary["missing_clips"].items()))
+    runs = ", ".join(f"{t} {r['code_version']}" for t, r in sorted(summary.get("runs", {}).items()))
+    lines = [f"# {summary['title']}", "",
+             f"Code {summary['code_version']} (the report; the code each tracker ran: {runs or 'not recorded'}), "
+             f"{summary['machine']}, "
+             f"{summary['threads']} thread(s) a tracker (XLA, OpenCV, BLAS). {len(summary['clips'])} clips of "
+             f"../shared/clips, {summary['frames_per_clip'] or 'every'} frame(s) each. fps = frames / seconds "
+             "inside `update` (decoding and `init` excluded, compilation of the first updates included), "
+             "measured on a shared 2-core machine under heavy load (several processes per core, this run at "
+             "nice 15): lower bounds, and noisy between trackers run at different times.", "", state, "",
+             "## Overall (means over each tracker's completed clips)", ""]
+    order = sorted(rep, key=lambda t: -(rep[t]["_overall"].get("auc") or 0))
+    lines += table({t: rep[t] for t in order})
+    if summary["same_frames"]:
+        lines += ["", "## The weightless head against HIOB's online CNN, on the same frames", "",
+                  "| head | against | clips | frames | AUC head | AUC HIOB | difference | fps head | fps HIOB | speed-up |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for key, r in summary["same_frames"].items():
+            a, b = key.split(" vs ")
+            lines.append(f"| {a} | {b} | {len(r['clips'])} | {r['frames']} | {r['auc'][a]:.3f} | {r['auc'][b]:.3f} | "
+                         f"{r['auc_difference']:+.3f} | {r['fps'][a]:.1f} | {r['fps'][b]:.2f} | {r['speedup']:.1f}x |")
+    lines += ["", "## AUC per clip", "", "| clip | " + " | ".join(order) + " |", "|---" * (len(order) + 1) + "|"]
+    for c in summary["clips"]:
+        row = [report._fmt(rep[t][c].get("auc"), "auc") if c in rep[t] and "error" not in rep[t][c] else "-"
+               for t in order]
+        lines.append(f"| {c} | " + " | ".join(row) + " |")
+    if summary["skipped"]:
+        lines += ["", "Not run here: " + "; ".join(f"{t}: {why}" for t, why in summary["skipped"].items())]
+    return "\n".join(lines) + "\n"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--clips", default=str(REPO.parent / "shared" / "clips"))
@@ -113,6 +172,7 @@ def main():
     ap.add_argument("--best-from", default=str(REPO / "experiments" / "out" / "evaluate_all"))
     ap.add_argument("--threads", type=int, default=1, help="XLA / OpenCV / BLAS threads (0: leave as is)")
     ap.add_argument("--report-only", action="store_true", help="rewrite the reports from the results so far")
+    ap.add_argument("--results", default="", help="also write compare.{json,md} here (e.g. experiments/results)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
     version = code_version()  # of the code this process imports (before any later edit of the checkout)
@@ -156,8 +216,12 @@ def main():
     for name, why in skipped.items():
         print(f"skipping {name}: {why}", file=sys.stderr)
     title = f"compare ({'first ' + str(args.frames) if args.frames else 'all'} frames)"
+    runs_file = out / "runs.json"  # the code version each tracker last ran with
     if not args.report_only:
         for entry in entries:  # one tracker at a time so the report can be rewritten as each finishes
+            runs = json.loads(runs_file.read_text()) if runs_file.is_file() else {}
+            runs[entry[0]] = {"code_version": version, "threads": args.threads}
+            runs_file.write_text(json.dumps(runs, indent=1))
             runner.run([entry], clips, out, progress=not args.quiet)
             report.write_report(out, title=title, per_clip_plots=False)
     rep = report.write_report(out, title=title, per_clip_plots=False)
@@ -168,13 +232,27 @@ def main():
     fps = {t: rows["_overall"]["fps"] for t, rows in rep.items()}
     ratios = {f"{d}/{h}": fps[d] / fps[h] for d in fps if not d.startswith("hiob") for h in fps
               if h.startswith("hiob") and fps[h]}
-    summary = {"code_version": version, "machine": machine(), "threads": args.threads,
+    wnn = [t for t in rep if t.startswith("hiob-wnn")]
+    cnn = [t for t in rep if t.startswith("hiob") and not t.startswith("hiob-wnn")]
+    pairs = {f"{a} vs {b}": same_frames(rep, a, b) for a in wnn for b in cnn}
+    summary = {"title": title, "code_version": version, "machine": machine(), "threads": args.threads,
                "frames_per_clip": args.frames, "clips": names, "trackers": [n for n, _, _ in entries],
                "skipped": skipped, "load_failures": failed, "missing_clips": {t: m for t, m in missing.items() if m},
                "complete": not any(missing.values()) and not skipped,
                "overall": {t: rows["_overall"] for t, rows in rep.items()},
-               "best_setting": best.to_dict() if best else None, "fps_ratio_over_hiob": ratios}
+               "best_setting": best.to_dict() if best else None, "fps_ratio_over_hiob": ratios,
+               "same_frames": {k: v for k, v in pairs.items() if v is not None},
+               "runs": json.loads(runs_file.read_text()) if runs_file.is_file() else {},
+               "per_clip": {t: {c: r for c, r in rows.items() if not c.startswith("_")} for t, rows in rep.items()}}
+    from jwnn.evaluate.files import jsonable
+
+    summary = jsonable(summary)  # NaN -> null
     (out / "compare.json").write_text(json.dumps(summary, indent=1, default=float))
+    if args.results:
+        res = Path(args.results)
+        res.mkdir(parents=True, exist_ok=True)
+        (res / "compare.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
+        (res / "compare.md").write_text(markdown(summary, rep))
     print("\n".join(table(rep)))
     print(json.dumps({"complete": summary["complete"], "missing_clips": summary["missing_clips"]}))
 
