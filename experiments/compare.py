@@ -3,8 +3,9 @@ CNN tracker (and HIOB with a weightless head, ``hiob-wnn*``, via ``--trackers``)
 Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
-                                  [--out experiments/out/compare] [--threads 1]
-                                  [--trackers drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200]
+                                  [--out experiments/out/compare] [--threads 1] [--results DIR]
+                                  [--trackers drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200,
+                                              hiob-wnn,hiob-wnn@s=104,hiob-wnn-conv3,hiob-wnn-nano]
 
 A tracker is a registry name (``jwnn eval --list``), ``drasiw-best`` (the best sweep setting of
 experiments/evaluate_all.py, read from ``--best-from``), or ``name@key=value[,key=value]``: the
@@ -14,7 +15,7 @@ the default order, so a partial run has every cheap tracker complete.
 
 ``--frames N`` cuts every clip to its first N frames for EVERY tracker; 0 = whole clips. Writes
 report.{json,md} and compare.json (the table, the code version, the machine, what was skipped) into
-``--out``; resumable (finished clips are skipped, settings are checked), so the same command
+``--out`` (and compare.{json,md} into ``--results``, see experiments/results/compare.md); resumable (finished clips are skipped, settings are checked), so the same command
 continues an interrupted run. ``--threads N`` (default 1) caps XLA's and OpenCV's threads so a
 background run leaves the other cores alone; fps are measured under that cap.
 """
@@ -31,7 +32,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-DEFAULT_TRACKERS = "drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200"
+DEFAULT_TRACKERS = ("drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200,"
+                    "hiob-wnn,hiob-wnn@s=104,hiob-wnn-conv3,hiob-wnn-nano")
 KEYS = ("precision20", "auc", "sr", "te", "fps")
 
 
