@@ -1,6 +1,5 @@
 """The comparison of issues 6 and 15: DRASiW (the default and the papers' tracker) vs the HIOB-style
-CNN tracker (and HIOB with a weightless head, ``hiob-wnn*``, via ``--trackers``) vs NanoTrack (a small
-Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
+CNN tracker vs HIOB with a weightless head (``hiob-wnn*``) vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
                                   [--out experiments/out/compare] [--threads 1] [--results DIR]
@@ -15,8 +14,8 @@ the default order, so a partial run has every cheap tracker complete.
 
 ``--frames N`` cuts every clip to its first N frames for EVERY tracker; 0 = whole clips. Writes
 report.{json,md} and compare.json (the table, the code version, the machine, what was skipped) into
-``--out`` (and compare.{json,md} into ``--results``, see experiments/results/compare.md); resumable (finished clips are skipped, settings are checked), so the same command
-continues an interrupted run. ``--threads N`` (default 1) caps XLA's and OpenCV's threads so a
+``--out`` (and compare.{json,md} into ``--results``: experiments/results/compare.md); resumable
+(finished clips are skipped, settings are checked), so the same command continues an interrupted run. ``--threads N`` (default 1) caps XLA's and OpenCV's threads so a
 background run leaves the other cores alone; fps are measured under that cap.
 """
 from __future__ import annotations
