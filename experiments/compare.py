@@ -1,5 +1,6 @@
 """The comparison of issues 6 and 15: DRASiW (the default and the papers' tracker) vs the HIOB-style
-CNN tracker vs HIOB with a weightless head (``hiob-wnn*``) vs NanoTrack (a small Siamese CNN) vs OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
+CNN tracker vs HIOB with a weightless head (``hiob-wnn*``) vs NanoTrack (a small Siamese CNN) vs
+OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
                                   [--out experiments/out/compare] [--threads 1] [--results DIR]
