@@ -140,7 +140,8 @@ def markdown(summary: dict, rep: dict) -> str:
              f"{summary['machine']}, "
              f"{summary['threads']} thread(s) a tracker (XLA, OpenCV, BLAS). {len(summary['clips'])} clips of "
              f"../shared/clips, {summary['frames_per_clip'] or 'every'} frame(s) each. fps = frames / seconds "
-             "inside `update` (decoding and `init` excluded, compilation of the first updates included), "
+             "inside `update` (decoding and `init` excluded; runs of code before 55fb124 also counted the first "
+             "updates' compilation, later ones follow jwnn.timing's rule, compilation apart), "
              "measured on a shared 2-core machine under heavy load (several processes per core, this run at "
              "nice 15): lower bounds, and noisy between trackers run at different times.", "", state, "",
              "## Overall (means over each tracker's completed clips)", ""]

@@ -105,11 +105,11 @@ def _selected_features(vgg, sroi, idx4, idx5, scale):
     return _take(c4[0], c5[0], idx4, idx5, scale)
 
 
-_select = jax.jit(select_channels, static_argnames=("k", "steps", "lr", "keep", "init_std"))
+select_jit = jax.jit(select_channels, static_argnames=("k", "steps", "lr", "keep", "init_std"))
 _forward = jax.jit(ocnn_forward)
-_pursue = jax.jit(pursue, static_argnames=("n", "sigma", "lower", "min_conf", "lost_factor",
+pursue_jit = jax.jit(pursue, static_argnames=("n", "sigma", "lower", "min_conf", "lost_factor",
                                            "lost_spread"))
-_target = jax.jit(gaussian_target, static_argnums=(0, 2))
+target_jit = jax.jit(gaussian_target, static_argnums=(0, 2))
 _init_ocnn = jax.jit(init_ocnn, static_argnums=(1,),
                      static_argnames=("hidden", "k1", "k2", "init_std", "bias1"))
 
@@ -120,7 +120,7 @@ def _push(xs, ts, valid, x, t, slot):
 
 
 @lru_cache(maxsize=1)
-def _imagenet() -> VggParams:
+def imagenet_vgg() -> VggParams:
     """The ImageNet weights, read once per process (59 MB) and shared by every tracker."""
     return load_vgg16()
 
@@ -174,7 +174,7 @@ class HiobTracker:
             if isinstance(spec, VggParams):
                 self._vgg = spec
             elif spec == "imagenet":
-                self._vgg = _imagenet()
+                self._vgg = imagenet_vgg()
             elif spec == "tiny":
                 self._vgg = random_vgg_params(self.seed + 1_000_003, TINY_WIDTHS)
             else:
@@ -212,11 +212,11 @@ class HiobTracker:
         for name, c in (("conv4_3", c4), ("conv5_3", c5)):
             if cfg.n_features > c.shape[-1]:
                 raise ValueError(f"cannot keep {cfg.n_features} of {name}'s {c.shape[-1]} channels")
-        target = _target(m, jnp.asarray(frame_to_grid(box, roi, m), jnp.float32), cfg.sigma_init)
+        target = target_jit(m, jnp.asarray(frame_to_grid(box, roi, m), jnp.float32), cfg.sigma_init)
         sel = dict(k=cfg.n_features, steps=cfg.sel_steps, lr=cfg.sel_lr, keep=cfg.sel_keep,
                    init_std=cfg.sel_init_std)
-        self._idx4 = _select(k4, c4, target, **sel)
-        self._idx5 = _select(k5, c5, target, **sel)
+        self._idx4 = select_jit(k4, c4, target, **sel)
+        self._idx5 = select_jit(k5, c5, target, **sel)
         self._scale = jnp.float32(cfg.feature_scale)
         x = _take(c4, c5, self._idx4, self._idx5, self._scale)  # [m, m, 2k]
 
@@ -259,7 +259,7 @@ class HiobTracker:
         mask = jax.block_until_ready(_forward(self._params, x[None])[0])
         t0 = self._tick("ocnn", t0)
         roi_f = jnp.asarray(roi, jnp.float32)
-        res = _pursue(jax.random.fold_in(self._k_pursue, self._t), mask,
+        res = pursue_jit(jax.random.fold_in(self._k_pursue, self._t), mask,
                       jnp.asarray(self._box, jnp.float32), roi_f,
                       n=cfg.n_candidates, sigma=cfg.jitter, lower=cfg.lower, min_conf=cfg.min_conf,
                       lost_factor=cfg.lost_factor, lost_spread=cfg.lost_spread)
@@ -270,7 +270,7 @@ class HiobTracker:
         updated = self.rule.fires(conf, self._t - self._last_update)
         loss = None
         if updated:
-            target = _target(m, jnp.asarray(frame_to_grid(box, roi, m), jnp.float32), cfg.sigma_update)
+            target = target_jit(m, jnp.asarray(frame_to_grid(box, roi, m), jnp.float32), cfg.sigma_update)
             slot = 1 + self._pushed % cfg.fifo
             self._pushed += 1
             self._xs, self._ts, self._valid = _push(self._xs, self._ts, self._valid, x, target, slot)

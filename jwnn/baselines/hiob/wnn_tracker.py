@@ -28,7 +28,7 @@ from jwnn.track import memory
 from . import backbones, wnn
 from .roi import crop_resize, frame_to_grid, roi_square
 from .strategies import UpdateRule, get_rule
-from .tracker import PRNG_IMPL, TINY_WIDTHS, _imagenet, _pursue, _select, _target
+from .tracker import PRNG_IMPL, TINY_WIDTHS, imagenet_vgg, pursue_jit, select_jit, target_jit
 from .vgg import VggParams, random_vgg_params
 
 
@@ -152,7 +152,7 @@ class HiobWnnTracker:
             if isinstance(spec, VggParams):
                 self._vgg = spec
             elif spec == "imagenet":
-                self._vgg = _imagenet()
+                self._vgg = imagenet_vgg()
             elif spec == "tiny":
                 self._vgg = random_vgg_params(self.seed + 1_000_003, TINY_WIDTHS)
             else:
@@ -190,10 +190,10 @@ class HiobWnnTracker:
         if m != cfg.m:
             raise ValueError(f"backbone {cfg.backbone} gave a {m}x{m} grid at s={cfg.s}; expected {cfg.m}")
         box_grid = jnp.asarray(frame_to_grid(box, roi, m), jnp.float32)
-        target = _target(m, box_grid, cfg.sigma_init)
+        target = target_jit(m, box_grid, cfg.sigma_init)
         sel = dict(steps=cfg.sel_steps, lr=cfg.sel_lr, keep=cfg.sel_keep, init_std=cfg.sel_init_std)
         keys = jax.random.split(k_sel, len(layers))
-        self._idx = tuple(_select(k, jnp.asarray(x), target, k=min(cfg.n_features, x.shape[-1]), **sel)
+        self._idx = tuple(select_jit(k, jnp.asarray(x), target, k=min(cfg.n_features, x.shape[-1]), **sel)
                           for k, x in zip(keys, layers))
         x = _take_all(tuple(jnp.asarray(l) for l in layers), self._idx)
         self._thr = wnn.thresholds(x, cfg.levels)
@@ -232,7 +232,7 @@ class HiobWnnTracker:
         mask = jax.block_until_ready(mask)
         t0 = self._tick("head", t0)
         m = mask.shape[0]
-        res = _pursue(jax.random.fold_in(self._k_pursue, self._t), mask,
+        res = pursue_jit(jax.random.fold_in(self._k_pursue, self._t), mask,
                       jnp.asarray(self._box, jnp.float32), jnp.asarray(roi, jnp.float32),
                       n=cfg.n_candidates, sigma=cfg.jitter, lower=cfg.lower, min_conf=cfg.min_conf,
                       lost_factor=cfg.lost_factor, lost_spread=cfg.lost_spread)
