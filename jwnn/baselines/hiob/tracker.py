@@ -125,6 +125,18 @@ def imagenet_vgg() -> VggParams:
     return load_vgg16()
 
 
+def resolve_vgg(spec, seed: int) -> VggParams:
+    """The VGG16 parameters a tracker's ``vgg`` setting names: ``"imagenet"`` (the shared weights),
+    ``"tiny"`` (random narrow layers from ``seed``, for tests) or given :class:`VggParams`."""
+    if isinstance(spec, VggParams):
+        return spec
+    if spec == "imagenet":
+        return imagenet_vgg()
+    if spec == "tiny":
+        return random_vgg_params(seed + 1_000_003, TINY_WIDTHS)
+    raise ValueError(f"vgg must be 'imagenet', 'tiny' or VggParams; got {spec!r}")
+
+
 @lru_cache(maxsize=None)
 def _trainer(lr, max_steps, min_loss, update_steps):
     tr = make_trainer(lr, max_steps, min_loss, update_steps)
@@ -170,15 +182,7 @@ class HiobTracker:
     # -- helpers --
     def _vgg_params(self) -> VggParams:
         if self._vgg is None:
-            spec = self._vgg_spec
-            if isinstance(spec, VggParams):
-                self._vgg = spec
-            elif spec == "imagenet":
-                self._vgg = imagenet_vgg()
-            elif spec == "tiny":
-                self._vgg = random_vgg_params(self.seed + 1_000_003, TINY_WIDTHS)
-            else:
-                raise ValueError(f"vgg must be 'imagenet', 'tiny' or VggParams; got {spec!r}")
+            self._vgg = resolve_vgg(self._vgg_spec, self.seed)
         return self._vgg
 
     def _tick(self, stage: str, t0: float) -> float:

@@ -28,8 +28,8 @@ from jwnn.track import memory
 from . import backbones, wnn
 from .roi import crop_resize, frame_to_grid, roi_square
 from .strategies import UpdateRule, get_rule
-from .tracker import PRNG_IMPL, TINY_WIDTHS, imagenet_vgg, pursue_jit, select_jit, target_jit
-from .vgg import VggParams, random_vgg_params
+from .tracker import PRNG_IMPL, pursue_jit, resolve_vgg, select_jit, target_jit
+from .vgg import VggParams
 
 
 @dataclass(frozen=True)
@@ -148,15 +148,7 @@ class HiobWnnTracker:
         if not backbones.uses_vgg(self.config.backbone):
             return None
         if self._vgg is None:
-            spec = self._vgg_spec
-            if isinstance(spec, VggParams):
-                self._vgg = spec
-            elif spec == "imagenet":
-                self._vgg = imagenet_vgg()
-            elif spec == "tiny":
-                self._vgg = random_vgg_params(self.seed + 1_000_003, TINY_WIDTHS)
-            else:
-                raise ValueError(f"vgg must be 'imagenet', 'tiny' or VggParams; got {spec!r}")
+            self._vgg = resolve_vgg(self._vgg_spec, self.seed)
         return self._vgg
 
     def _tick(self, stage: str, t0: float) -> float:
