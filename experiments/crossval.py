@@ -9,6 +9,7 @@ half and what it scores on the other half, against the default. Runs resume from
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -18,11 +19,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np
 
 from _levers import DEFAULT_CLIPS, DOUGH, REPO, code_version, run_configs
+from jwnn.encode.multi import multi
 from jwnn.track import TrackerConfig
 
 
 def candidates(d: TrackerConfig) -> dict[str, TrackerConfig]:
-    codes = dict(d.filter_params).get("codes", "")
+    codes = dict(d.filter_params).get("codes") or "+".join(inspect.signature(multi).parameters["codes"].default)
+    codes = codes if isinstance(codes, str) else "+".join(codes)
     fp = lambda **kw: tuple(sorted((dict(d.filter_params) | kw).items()))
     out = {"default": d}
     for n in (4, 8):
