@@ -162,24 +162,28 @@ class HiobTracker:
     the whole first frame, compilation included when it is the first of its shapes) and ``frames``.
     """
 
+    stages = STAGES
+    config_type = HiobConfig
+    label = "HIOB"  # in error messages
+
     def __init__(self, name: str = "hiob", *, strategy: Union[str, UpdateRule] = "hgc", seed: int = 0,
                  vgg: Union[str, VggParams] = "imagenet", config: Optional[HiobConfig] = None,
                  **settings):
-        known = {f.name for f in fields(HiobConfig)}
+        known = {f.name for f in fields(self.config_type)}
         bad = sorted(set(settings) - known)
         if bad:
-            raise TypeError(f"unknown HIOB setting(s) {bad}; known: {sorted(known)}")
+            raise TypeError(f"unknown {self.label} setting(s) {bad}; known: {sorted(known)}")
         self.name = name
-        self.config = replace(config or HiobConfig(), **settings)
+        self.config = replace(config or self.config_type(), **settings)
         self.rule = get_rule(strategy)
         self.seed = int(seed)
         self._vgg_spec = vgg
         self._vgg: Optional[VggParams] = None
-        self.timings = {k: 0.0 for k in STAGES}
+        self.timings = {k: 0.0 for k in self.stages}
         self.frames = 0
         self.history: list[dict] = []
 
-    # -- helpers --
+    # -- helpers (shared with the weightless-head tracker, a subclass) --
     def _vgg_params(self) -> VggParams:
         if self._vgg is None:
             self._vgg = resolve_vgg(self._vgg_spec, self.seed)

@@ -14,7 +14,7 @@ frame (rate 1). No SGD after that. Every random choice comes from the master ``s
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional, Union
 
@@ -27,8 +27,8 @@ from jwnn.track import memory
 
 from . import backbones, wnn
 from .roi import crop_resize, frame_to_grid, roi_square
-from .strategies import UpdateRule, get_rule
-from .tracker import PRNG_IMPL, pursue_jit, resolve_vgg, select_jit, target_jit
+from .strategies import UpdateRule
+from .tracker import PRNG_IMPL, HiobTracker, pursue_jit, select_jit, target_jit
 from .vgg import VggParams
 
 
@@ -119,7 +119,7 @@ def head_functions(m: int, bits: int, patch: int, n: int, seed: int):
     return head, jax.jit(first), jax.jit(step), jax.jit(learn)
 
 
-class HiobWnnTracker:
+class HiobWnnTracker(HiobTracker):
     """HIOB with a weightless head: ``init(frame, box)`` then ``update(frame) -> box``.
 
     ``vgg``: ``"imagenet"``, ``"tiny"`` (a random narrow VGG, tests) or :class:`VggParams` (unused
@@ -128,38 +128,16 @@ class HiobWnnTracker:
     ``updated``; ``history``, ``timings`` (seconds per stage, STAGES) and ``frames`` as HiobTracker.
     """
 
+    stages = STAGES
+    config_type = WnnConfig
+    label = "hiob-wnn"
+
     def __init__(self, name: str = "hiob-wnn", *, strategy: Union[str, UpdateRule] = "hgc", seed: int = 0,
                  vgg: Union[str, VggParams] = "imagenet", config: Optional[WnnConfig] = None, **settings):
-        known = {f.name for f in fields(WnnConfig)}
-        bad = sorted(set(settings) - known)
-        if bad:
-            raise TypeError(f"unknown hiob-wnn setting(s) {bad}; known: {sorted(known)}")
-        self.name = name
-        self.config = replace(config or WnnConfig(), **settings)
-        self.rule = get_rule(strategy)
-        self.seed = int(seed)
-        self._vgg_spec = vgg
-        self._vgg: Optional[VggParams] = None
-        self.timings = {k: 0.0 for k in STAGES}
-        self.frames = 0
-        self.history: list[dict] = []
+        super().__init__(name, strategy=strategy, seed=seed, vgg=vgg, config=config, **settings)
 
     def _vgg_params(self) -> Optional[VggParams]:
-        if not backbones.uses_vgg(self.config.backbone):
-            return None
-        if self._vgg is None:
-            self._vgg = resolve_vgg(self._vgg_spec, self.seed)
-        return self._vgg
-
-    def _tick(self, stage: str, t0: float) -> float:
-        t1 = time.perf_counter()
-        self.timings[stage] += t1 - t0
-        return t1
-
-    def settings(self) -> dict:
-        d = asdict(self.config)
-        d.update(strategy=asdict(self.rule), seed=self.seed, name=self.name)
-        return d
+        return super()._vgg_params() if backbones.uses_vgg(self.config.backbone) else None
 
     def _features(self, frame, box):
         cfg = self.config
