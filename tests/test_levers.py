@@ -247,8 +247,12 @@ def test_colour_extent_of_a_blob_larger_than_the_window():
     assert np.allclose(np.asarray(extent), 0) and float(contrast) == 0.0
 
 
-def test_box_fit_needs_the_likelihood_code():
-    from jwnn.track import build
+def test_box_fit_is_off_without_the_likelihood_code():
+    from test_tracker import blob_clip
+    from jwnn.track import track
 
-    with pytest.raises(ValueError, match="likelihood"):
-        build(TrackerConfig(box_fit=0.3, filter_params=(("codes", ("colour", "census")),)), (8, 8))
+    clip = blob_clip(T=6, seed=1)
+    colour = dict(filter="graycolour", filter_params=(("levels", 4),), radius=3, max_cells=10)
+    on = track(clip, TrackerConfig(box_fit=0.3, **colour), progress=False, keep_images=False)
+    off = track(clip, TrackerConfig(box_fit=0.0, **colour), progress=False, keep_images=False)
+    assert np.array_equal(on.boxes, off.boxes)

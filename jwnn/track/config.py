@@ -75,7 +75,7 @@ class TrackerConfig:
     box_fit: the box size (per axis, so the aspect can change) moves this share of the way to the
         extent of the object-coloured cells (colour posterior > 0.5) around the chosen window, from
         their moments (:func:`jwnn.track.tracker.colour_extent`), at most a factor 1.1 a frame
-        [0: the size follows the scale probes alone]. Needs the ``likelihood`` code.
+        [0: the size follows the scale probes alone]. Off for a filter without the ``likelihood`` code.
     subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
     learn_threshold: the memory learns only while the best score is at least this share of its
         running reference [0: always].

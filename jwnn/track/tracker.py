@@ -297,8 +297,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
     factors = jnp.asarray([p.factor for p in probes], jnp.float32)  # [K, 2]
     strides = jnp.asarray([p.stride for p in probes], jnp.float32)  # [K]
     ring_d = max(1, int(round(config.surround * R)))
-    if config.box_fit > 0 and colour_planes is None:
-        raise ValueError("TrackerConfig.box_fit needs the colour likelihood code (filter 'multi' with 'likelihood')")
+    box_fit = config.box_fit if colour_planes is not None else 0.0  # it reads the colour likelihood code
     fit_margin = max(1, min(R * s, int(round(0.25 * min(h, w)))))
     grid = jnp.array([h, w], jnp.float32)
     yy, xx = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
@@ -466,7 +465,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         if len(probes) > 1:
             size = state.size * (1.0 + config.scale_rate * (factor - 1.0))
             size = jnp.clip(size, 4.0, state.frame_hw)
-        if config.box_fit > 0:  # the size moves towards the extent of the object-coloured cells
+        if box_fit > 0:  # the size moves towards the extent of the object-coloured cells
             a, b = colour_planes
             bits_k = pick(3)
             on = 2 * bits_k[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # [Hr, Wr] posterior > 0.5
@@ -474,9 +473,9 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             extent, contrast = colour_extent(on, at, (h, w), fit_margin)
             fit = extent * cell_k * size / size_k  # the extent in the new size's units
             fit = jnp.clip(fit, size / FIT_STEP, size * FIT_STEP)
-            size = jnp.where(contrast >= FIT_CONTRAST, size + config.box_fit * (fit - size), size)
+            size = jnp.where(contrast >= FIT_CONTRAST, size + box_fit * (fit - size), size)
             size = jnp.clip(size, 4.0, state.frame_hw)
-        new_pos = pos_k + move + (size_k - size) / 2 if len(probes) > 1 or config.box_fit > 0 else pos_k + move
+        new_pos = pos_k + move + (size_k - size) / 2 if len(probes) > 1 or box_fit > 0 else pos_k + move
         limit = jnp.maximum(state.frame_hw - size, 0.0)
         pos = jnp.clip(new_pos, 0.0, limit)
         best = score.reshape(-1)[by * side + bx].astype(jnp.float32)
