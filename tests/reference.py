@@ -419,3 +419,57 @@ def ref_masked_frequencies(addr, cells, locations: int) -> np.ndarray:
     """ref_frequencies of the cells where ``cells`` is True (zeros when none); ``addr [N, m, m]``."""
     kept = np.asarray(addr).reshape(addr.shape[0], -1).T[np.asarray(cells).reshape(-1)]
     return ref_frequencies(kept, locations) if len(kept) else np.zeros((addr.shape[0], locations))
+
+
+def ref_grid_sample(frame, pos, size, frame_hw, cells: int, samples: int):
+    """Loop reference of jwnn.track.segment.grid_sample."""
+    H, W = frame.shape[:2]
+    out = np.zeros((cells, cells, 3), np.float64)
+    inside = np.zeros((cells, cells), bool)
+    ch, cw = size[0] / cells, size[1] / cells
+    for u in range(cells):
+        for v in range(cells):
+            acc = np.zeros(3)
+            for a in range(samples):
+                for b in range(samples):
+                    y = int(np.clip(np.floor(pos[0] + (u + (a + 0.5) / samples) * ch), 0, H - 1))
+                    x = int(np.clip(np.floor(pos[1] + (v + (b + 0.5) / samples) * cw), 0, W - 1))
+                    acc += frame[y, x]
+            out[u, v] = acc / samples**2
+            cy, cx = pos[0] + (u + 0.5) * ch, pos[1] + (v + 0.5) * cw
+            inside[u, v] = 0 <= cy < frame_hw[0] and 0 <= cx < frame_hw[1]
+    return out, inside
+
+
+def ref_hsv_bin(rgb, bins) -> tuple[int, float]:
+    """Joint HSV bin of one RGB colour (OpenCV ranges: H in [0, 180), S and V in [0, 256)) by
+    colorsys, and the distance of its H, S, V to the nearest bin edge (in bins)."""
+    import colorsys
+
+    h, s, v = colorsys.rgb_to_hsv(*(float(c) / 255.0 for c in rgb))
+    vals = (h * 180.0, s * 255.0, v * 255.0)
+    ranges = (180.0, 256.0, 256.0)
+    idx, edge = [], np.inf
+    for x, r, n in zip(vals, ranges, bins):
+        f = x / r * n
+        idx.append(int(min(max(np.floor(f), 0), n - 1)))
+        edge = min(edge, abs(f - round(f)))
+    return (idx[0] * bins[1] + idx[1]) * bins[2] + idx[2], edge
+
+
+def ref_open_close(on) -> np.ndarray:
+    """3x3 opening then closing of a bool mask (jwnn.track.mask.open_close)."""
+    on = np.asarray(on, bool)
+    return ref_cell_mask(on.astype(np.float32), np.ones(on.shape, np.float32), 0.0, "open_close")
+
+
+def ref_segment(obj, rest, bins_idx, inside, threshold: float) -> np.ndarray:
+    """The segmenter's mask from the bins of the grid's cells (jwnn.track.segment.segment)."""
+    total = obj + rest
+    post = np.where(total > 0, obj / np.where(total > 0, total, 1.0), 0.0)
+    return ref_open_close((post[bins_idx] > threshold) & inside)
+
+
+def ref_density(idx, weight, k: int) -> np.ndarray:
+    c = np.bincount(np.ravel(idx), weights=np.ravel(weight).astype(np.float64), minlength=k)
+    return c / max(c.sum(), 1.0)

@@ -12,6 +12,7 @@ from jwnn.clips import make_dough_clip
 from jwnn.evaluate import adapters, batch, report, runner
 from jwnn.evaluate.adapters import ReplayTracker
 from jwnn.track import TrackerConfig, track
+from jwnn.track.tracker import mask_shape
 from jwnn.track import mask as track_mask
 
 SMALL = TrackerConfig(radius=3, max_cells=16, n=4)
@@ -66,7 +67,7 @@ def test_drasiw_mask_on_every_path(clip, tmp_path):
     np.testing.assert_allclose(np.array(rec["per_frame"]["j"][1:], float), want["j"][1:], atol=1e-12)
     np.testing.assert_allclose(np.array(rec["per_frame"]["f"][1:], float), want["f"][1:], atol=1e-12)
     (r,) = batch.run_batch([clip], SMALL, progress=False).values()
-    assert r.cells.shape == (len(clip), *res.retina)
+    assert r.cells.shape == (len(clip), *mask_shape(SMALL, res.retina))
     np.testing.assert_array_equal(r.cells[1:], res.outputs.mask[1:])  # the step's own mask on every path
     _, brec = batch.record_for(r.group, clip, r)
     assert brec["metrics"]["mask_source"] == "tracker"

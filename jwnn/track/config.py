@@ -70,6 +70,11 @@ class TrackerConfig:
     mask_source: two-class memory with the colour-likelihood code: the mask is the ``support``
         above ``mask_threshold``, the cells whose ``colour`` posterior is above 0.5 (the default: J 0.403
         against 0.366 for the support on four DAVIS clips, experiments/segmentation.py), or ``both``.
+    mask_cells: the object mask is made by the pixel-colour segmenter (:mod:`jwnn.track.segment`) on
+        a grid of this many cells a side over the box, from a fine HSV colour model of the object
+        against its surroundings that learns from its own masks [0: the mask is in retina cells, by
+        ``mask_source`` / ``mask_threshold`` above]. mask_posterior: the segmenter's mask holds the
+        cells whose colour posterior is above it.
     box_refit: the reported box moves this share of the way from the tracking window to the
         bounding box of the object mask [0: the window itself]; the tracking window is not changed.
     box_fit: the box size (per axis, so the aspect can change) moves this share of the way to the
@@ -116,6 +121,8 @@ class TrackerConfig:
     subcell: bool = True
     mask_threshold: float = 0.0
     mask_source: str = "colour"
+    mask_cells: int = 64
+    mask_posterior: float = 0.6
     box_refit: float = 0.0
     box_fit: float = 0.3
     recover: bool = True
@@ -157,6 +164,8 @@ class TrackerConfig:
         for name in ("subcell", "recover"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"TrackerConfig.{name} must be True or False; got {getattr(self, name)!r}")
+        if not isinstance(self.mask_cells, int) or isinstance(self.mask_cells, bool) or not 0 <= self.mask_cells <= 512:
+            raise ValueError(f"TrackerConfig.mask_cells must be an int in 0..512 (0: the retina cells); got {self.mask_cells!r}")
         for name in ("scan_tiles", "scan_stride"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -170,7 +179,7 @@ class TrackerConfig:
         for name, lo, hi in (("rate", 0.0, 1.0), ("surround_rate", 0.0, 1.0), ("scale_rate", 0.0, 1.0),
                              ("velocity", 0.0, 1.0), ("scale_penalty", 0.0, 1.0), ("learn_threshold", 0.0, 1.0),
                              ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0),
-                             ("box_refit", 0.0, 1.0), ("box_fit", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
+                             ("box_refit", 0.0, 1.0), ("box_fit", 0.0, 1.0), ("mask_posterior", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi):
                 raise ValueError(f"TrackerConfig.{name} must be a number in [{lo}, {hi}]; got {v!r}")
@@ -239,5 +248,5 @@ PAPER = dict(n=8, radius=10, stride=1, max_cells=70, cap=8, init_repeats=8, thre
              filter_params=(), policy="forget", centre="plain", ties="first", samples=2, seed=0,
              completion="wrap", counter_dtype="uint8", memory="single", distractors=0, vote="hit",
              scales=(1.0,), aspect=0.0, velocity=0.0, coarse=0, learn_threshold=0.0, subcell=False, recover=False, box_refit=0.0, box_fit=0.0,
-             mask_threshold=0.0)
+             mask_threshold=0.0, mask_cells=0)
 PRESETS = ("default", "paper")

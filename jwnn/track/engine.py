@@ -39,7 +39,7 @@ from jwnn.clips.clip import Clip
 from jwnn.errors import FrameError
 from jwnn.timing import now
 from jwnn.track.config import TrackerConfig
-from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
+from jwnn.track.tracker import DRASiWTracker, StepOutput, build, mask_shape, start
 
 AXIS = "clips"  # the mesh axis the lanes are sharded over
 
@@ -307,7 +307,7 @@ class BatchClipResult(NamedTuple):
     mi_centres: np.ndarray  # [T, 2]
     seconds: float  # this clip's share of the group's step time (compilation excluded)
     group: Group
-    cells: np.ndarray | None = None  # [T, h, w] bool object masks in retina cells (jwnn.track.mask)
+    cells: np.ndarray | None = None  # [T, h, w] bool object masks over the box (tracker.mask_shape)
 
 
 
@@ -474,7 +474,7 @@ def run_lanes(
         H = max(clips[ci].frame_shape[0] for ci in g.clips)
         W = max(clips[ci].frame_shape[1] for ci in g.clips)
         out = {ci: (np.full((lengths[ci], 4), np.nan), np.full((lengths[ci], 2), np.nan),
-                    np.zeros((lengths[ci], *g.retina), bool)) for ci in g.clips}
+                    np.zeros((lengths[ci], *mask_shape(g.config, g.retina)), bool)) for ci in g.clips}
         live.append(GroupRun(g, comp, LaneSchedule(order, L, lengths), H, W, out, {ci: 0.0 for ci in g.clips}))
     if not live:
         return results
@@ -549,7 +549,7 @@ def run_lanes(
                 try:
                     box = np.zeros((n, 4))
                     mi = np.zeros((n, 2))
-                    cm = np.zeros((n, *g.retina), bool)
+                    cm = np.zeros((n, *mask_shape(g.config, g.retina)), bool)
                     if run.any():
                         t0 = now()
                         state, b, m, c = vstep(L.state, batch, run)

@@ -41,6 +41,7 @@ import numpy as np
 
 from jwnn import mental, ram
 from jwnn.track import memory
+from jwnn.track import segment
 from jwnn.track.mask import cell_mask_of
 from jwnn.encode.base import Geometry
 from jwnn.interface import as_box, check_box_in_frame, check_frame
@@ -68,6 +69,8 @@ class TrackerState(NamedTuple):
     #                         0 until the first step, whose best score starts it)
     lost: jax.Array  # () bool: the last frame's confidence fell below lost_threshold (recover scans)
     lost_frames: jax.Array  # () int32 frames spent scanning since the target was lost
+    seg: Any = ()  # jwnn.track.segment.SegModel of the pixel-colour segmenter (() when the step has
+    #                no segmenter: mask_cells = 0 or no mask asked for)
 
 
 class StepOutput(NamedTuple):
@@ -89,7 +92,8 @@ class StepOutput(NamedTuple):
     learned: jax.Array  # () bool whether the memory learned on this frame
     support: jax.Array  # [h, w] float32 mean vote of the RAMs reading each cell at the chosen window
     #                     (two-class memory; the single memory: share of them that answer)
-    mask: jax.Array  # [h, w] bool object mask in retina cells over the box (jwnn.track.mask)
+    mask: jax.Array  # bool object mask over the box: [mask_cells, mask_cells] from the segmenter
+    #                  (jwnn.track.segment), or [h, w] retina cells with mask_cells = 0 (jwnn.track.mask)
 
 
 #: The StepOutput fields a step computes only on request; the rest (box, centre, response,
@@ -99,6 +103,11 @@ OPTIONAL_OUTPUTS = ("mi_centre", "mi_centre_robust", "response_map", "mental", "
 ALL_OUTPUTS = frozenset(OPTIONAL_OUTPUTS)
 BOX_ONLY = frozenset()
 EVAL_OUTPUTS = frozenset({"mi_centre", "mask"})  # TE from the MI centre, J / F from the object mask
+
+
+def mask_shape(config: TrackerConfig, retina: tuple) -> tuple:
+    """The shape of ``StepOutput.mask``: the segmenter's grid, or the retina's cells (``mask_cells = 0``)."""
+    return (config.mask_cells, config.mask_cells) if config.mask_cells else tuple(retina)
 
 
 def as_outputs(outputs) -> frozenset:
@@ -330,7 +339,8 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         return rm.counts, None
 
     want = outputs
-    need_mask = "mask" in want or config.box_refit > 0  # the refit moves the box to the mask's extent
+    seg_cells = config.mask_cells if "mask" in want else 0  # the pixel-colour segmenter makes the mask
+    need_mask = ("mask" in want and not seg_cells) or config.box_refit > 0  # the refit: to the cell mask's extent
     need_support = "support" in want or (two_class and need_mask)
     need_mi_norm = "mental" in want or (not two_class and need_mask)
     need_plain = "mi_centre" in want and config.centre != "robust"
@@ -385,7 +395,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             scale=factor,
             learned=learned,
             support=keep("support", support),
-            mask=keep("mask", mask),
+            mask=None if seg_cells else keep("mask", mask),  # the segmenter's comes in ``masked``
         )
 
     def window_votes(counters, table, win):
@@ -422,14 +432,23 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             counters = imprint(jnp.zeros((num, locs), dtype), obj, strength)
             reference = jnp.asarray(num, jnp.float32)
         zero2 = jnp.zeros(2, jnp.float32)
+        seg = segment.init(frame, pos, size, hw, seg_cells) if seg_cells else ()
         return TrackerState(counters, pos, size, hw, fstate, jnp.zeros((), jnp.int32), zero2, reference.astype(jnp.float32),
-                            jnp.zeros((), bool), jnp.zeros((), jnp.int32))
+                            jnp.zeros((), bool), jnp.zeros((), jnp.int32), seg)
 
     def output(state):
         counts = jnp.zeros((side, side), jnp.float32 if two_class else jnp.int32)
-        return describe(state, counts, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
-                        jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32),
-                        jnp.zeros((num,), jnp.float32))
+        out = describe(state, counts, jnp.zeros(2, jnp.int32), jnp.zeros(shape, jnp.uint8),
+                       jnp.ones(2, jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.float32),
+                       jnp.zeros((num,), jnp.float32))
+        return out._replace(mask=jnp.ones(mask_shape(config, retina), bool)) if seg_cells else out  # the given box
+
+    def masked(new, out, frame):
+        """The segmenter's mask over the output box, and its model after this frame."""
+        pos, size = jnp.stack([out.box[1], out.box[0]]), jnp.stack([out.box[3], out.box[2]])
+        mask, idx, inside = segment.segment(new.seg, frame, pos, size, new.frame_hw, seg_cells, config.mask_posterior)
+        seg = segment.update(new.seg, frame, pos, size, new.frame_hw, seg_cells, mask, idx, inside, out.learned)
+        return new._replace(seg=seg), out._replace(mask=mask)
 
     def follow(state, frame, table):
         start = state.pos + state.velocity
@@ -509,7 +528,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             pos = jnp.clip(jnp.where(lost, pos_k + move + (size_k - size) / 2, pos), 0.0,
                            jnp.maximum(state.frame_hw - size, 0.0)) if len(probes) > 1 else pos
         new = TrackerState(counters, pos, size, state.frame_hw, fstate, state.t + 1, velocity, reference,
-                           lost, jnp.zeros((), jnp.int32))
+                           lost, jnp.zeros((), jnp.int32), state.seg)
         conf_out = confidence if two_class else _confidence(score)
         votes = window_votes(state.counters, table, win)
         return new, describe(new, score, jnp.stack([dy, dx]).astype(jnp.int32), win, factor, learned, conf_out, votes)
@@ -557,7 +576,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         table = score_table(state.counters)  # [N, 2**n] (two-class; None for the single memory), once a step
         tracked, out = follow(state, frame, table)
         if not config.recover:
-            return tracked, out
+            return masked(tracked, out, frame) if seg_cells else (tracked, out)
         tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
         # the tiles only while lost; the branches exchange small arrays only (a cond over the whole
         # state and output cost a millisecond a frame); under vmap both would run (batch_step)
@@ -573,7 +592,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
                                    best / jnp.maximum(state.reference, 1e-6),
                                    window_votes(state.counters, table, win))
         out = jax.lax.cond(found, at_jump, lambda: out)
-        return new, out
+        return masked(new, out, frame) if seg_cells else (new, out)
 
     def batch_step(states, frames):
         """``step`` over a leading clip axis. Under ``vmap`` a ``cond`` on each clip's lost flag

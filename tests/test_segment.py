@@ -1,0 +1,155 @@
+"""The pixel-colour segmenter (jwnn.track.segment) against numpy references, and in the tracker."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from jwnn import metrics as M
+from jwnn.clips import make_dough_clip
+from jwnn.track import TrackerConfig, mask as MK, segment as SG, track
+import reference as ref
+
+K = SG.BINS[0] * SG.BINS[1] * SG.BINS[2]
+_grid = jax.jit(SG.grid_sample, static_argnums=(4, 5))
+
+
+@st.composite
+def grid_cases(draw):
+    H, W = draw(st.sampled_from([(7, 9), (12, 5)]))
+    frame = draw(arrays(np.uint8, (H, W, 3)))
+    pos = (draw(st.floats(-6, H)), draw(st.floats(-6, W)))
+    size = (draw(st.floats(0.5, 2 * H)), draw(st.floats(0.5, 2 * W)))
+    hw = (draw(st.integers(1, H)), draw(st.integers(1, W)))  # a padded frame: the real part is smaller
+    return frame, pos, size, hw
+
+
+@settings(max_examples=60, deadline=None)
+@given(grid_cases(), st.sampled_from([1, 4, 6]), st.sampled_from([1, 2]))
+def test_grid_sample_equals_the_reference(case, cells, samples):
+    frame, pos, size, hw = case
+    got, inside = _grid(jnp.asarray(frame), jnp.asarray(pos, jnp.float32), jnp.asarray(size, jnp.float32),
+                        jnp.asarray(hw, jnp.float32), cells, samples)
+    want, want_in = ref.ref_grid_sample(frame, np.float32(pos), np.float32(size), hw, cells, samples)
+    np.testing.assert_allclose(np.asarray(got), want, atol=1e-4)
+    assert np.array_equal(np.asarray(inside), want_in)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.uint8, (40, 3)))
+def test_colour_bins_equal_colorsys(rgb):
+    got = np.asarray(SG.colour_bins(jnp.asarray(rgb, jnp.float32)))
+    for c, g in zip(rgb, got):
+        want, edge = ref.ref_hsv_bin(c, SG.BINS)
+        if edge > 1e-4:  # on a bin edge float32 and float64 may round apart
+            assert g == want, (c, g, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.int32, (5, 6), elements=st.integers(0, K - 1)), arrays(bool, (5, 6)))
+def test_densities_equal_the_reference(idx, weight):
+    got = np.asarray(SG.densities(jnp.asarray(idx), jnp.asarray(weight), K))
+    np.testing.assert_allclose(got, ref.ref_density(idx, weight, K), atol=1e-6)
+
+
+def _model(rng, k=K, sparse=0.7):
+    a = rng.random(k) * (rng.random(k) > sparse)
+    b = rng.random(k) * (rng.random(k) > sparse)
+    return SG.SegModel(jnp.asarray(a / a.sum(), jnp.float32), jnp.asarray(b / b.sum(), jnp.float32))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.3, 0.6]), st.booleans())
+def test_segment_and_update_equal_the_reference(seed, threshold, learn):
+    rng = np.random.default_rng(seed)
+    cells = 8
+    frame = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    frame[8:20, 10:26] = rng.integers(0, 256, 3)  # a flat-coloured object
+    model = _model(rng)
+    pos, size, hw = jnp.array([6.0, 8.0]), jnp.array([16.0, 20.0]), jnp.array([30.0, 40.0])
+    mask, idx, inside = SG.segment(model, jnp.asarray(frame), pos, size, hw, cells, threshold)
+    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), cells, SG.SAMPLES)
+    want_idx = np.asarray(SG.colour_bins(jnp.asarray(region, jnp.float32)))  # bins: test_colour_bins_equal_colorsys
+    assert np.array_equal(np.asarray(idx), want_idx) and np.array_equal(np.asarray(inside), want_in)
+    want = ref.ref_segment(np.asarray(model.obj, np.float64), np.asarray(model.rest, np.float64), want_idx, want_in,
+                           threshold)
+    assert np.array_equal(np.asarray(mask), want)
+
+    new = SG.update(model, jnp.asarray(frame), pos, size, hw, cells, mask, idx, inside, jnp.asarray(learn))
+    grown = np.asarray(size) * SG.RING
+    ring, ring_in = ref.ref_grid_sample(frame, np.asarray(pos) - (grown - np.asarray(size)) / 2, grown, (30, 40),
+                                        cells, SG.SAMPLES)
+    u = (np.arange(cells) + 0.5) / cells * SG.RING - (SG.RING - 1) / 2
+    out = (u < 0) | (u >= 1)
+    ring_on = ring_in & (out[:, None] | out[None, :])
+    ring_idx = np.asarray(SG.colour_bins(jnp.asarray(ring, jnp.float32)))
+    obj_w = want if want.sum() >= SG.MIN_SHARE * cells * cells else want_in
+    rate = SG.RATE if learn else 0.0
+    want_obj = (1 - rate) * np.asarray(model.obj) + rate * ref.ref_density(want_idx, obj_w, K)
+    want_rest = (1 - rate) * np.asarray(model.rest) + rate * ref.ref_density(ring_idx, ring_on, K)
+    np.testing.assert_allclose(np.asarray(new.obj), want_obj, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(new.rest), want_rest, atol=1e-6)
+
+
+def test_init_is_the_box_against_its_ring():
+    frame = np.zeros((40, 40, 3), np.uint8)
+    frame[...] = (0, 0, 255)  # blue surroundings
+    frame[10:30, 10:30] = (255, 0, 0)  # a red box
+    model = SG.init(jnp.asarray(frame), jnp.array([10.0, 10.0]), jnp.array([20.0, 20.0]), jnp.array([40.0, 40.0]), 8)
+    red, blue = (int(SG.colour_bins(jnp.asarray(c, jnp.float32))) for c in ((255, 0, 0), (0, 0, 255)))
+    assert float(model.obj[red]) == pytest.approx(1.0) and float(model.rest[blue]) == pytest.approx(1.0)
+    mask, _, _ = SG.segment(model, jnp.asarray(frame), jnp.array([10.0, 10.0]), jnp.array([20.0, 20.0]),
+                            jnp.array([40.0, 40.0]), 8, 0.6)
+    assert np.asarray(mask).all()
+
+
+def test_an_empty_mask_learns_the_box_and_nothing_seen_keeps_the_model():
+    rng = np.random.default_rng(3)
+    model = _model(rng)
+    frame = jnp.asarray(rng.integers(0, 256, (20, 20, 3), dtype=np.uint8))
+    pos, size, hw = jnp.array([2.0, 2.0]), jnp.array([10.0, 10.0]), jnp.array([20.0, 20.0])
+    empty = jnp.zeros((8, 8), bool)
+    _, idx, inside = SG.segment(model, frame, pos, size, hw, 8, 0.6)
+    new = SG.update(model, frame, pos, size, hw, 8, empty, idx, inside, jnp.asarray(True))
+    want = (1 - SG.RATE) * np.asarray(model.obj) + SG.RATE * ref.ref_density(np.asarray(idx), np.asarray(inside), K)
+    np.testing.assert_allclose(np.asarray(new.obj), want, atol=1e-6)
+    off = jnp.array([100.0, 100.0])  # a box wholly off the (real) frame: no cell inside, nothing learned
+    _, idx, inside = SG.segment(model, frame, off, size, hw, 8, 0.6)
+    new = SG.update(model, frame, off, size, hw, 8, empty, idx, inside, jnp.asarray(True))
+    np.testing.assert_array_equal(np.asarray(new.obj), np.asarray(model.obj))
+    np.testing.assert_array_equal(np.asarray(new.rest), np.asarray(model.rest))
+
+
+@pytest.fixture(scope="module")
+def dough():
+    return make_dough_clip(n_frames=60)
+
+
+def test_the_default_segments_the_dough(dough):
+    res = track(dough, progress=False, outputs=("mask",))
+    assert res.outputs.mask.shape == (len(dough), 64, 64)
+    masks = MK.for_clip(res.outputs.mask, res.outputs.box, dough)
+    j = np.array([M.jaccard(masks[i], dough.mask(i)) for i in range(1, len(dough))])
+    box_j = np.array([M.jaccard(M.box_mask(res.boxes[i], dough.frame_shape), dough.mask(i))
+                      for i in range(1, len(dough))])
+    assert j.mean() > 0.85 and j.mean() > box_j.mean() + 0.05  # finer than the box itself
+
+
+def test_mask_cells_zero_and_the_paper_give_retina_cell_masks(dough):
+    short = dough.subclip(0, 4)
+    cells = track(short, TrackerConfig(mask_cells=0), progress=False, outputs=("mask",))
+    assert cells.outputs.mask.shape[1:] == tuple(cells.retina)
+    paper = track(short, TrackerConfig.paper(), progress=False, outputs=("mask",))
+    assert paper.outputs.mask.shape[1:] == tuple(paper.retina)
+    boxes = track(short, progress=False, outputs=())  # no mask asked for: no segmenter, the same boxes
+    np.testing.assert_array_equal(boxes.boxes, track(short, progress=False, outputs=("mask",)).boxes)
+
+
+@pytest.mark.parametrize("bad", [-1, 513, 2.5, True])
+def test_mask_cells_errors(bad):
+    with pytest.raises(ValueError, match="mask_cells"):
+        TrackerConfig(mask_cells=bad)
+    with pytest.raises(ValueError, match="mask_posterior"):
+        TrackerConfig(mask_posterior=1.5)
