@@ -2,15 +2,17 @@
 default DRASiW tracker's object mask (jwnn.track.mask, a few thresholds / cleanings / upsamplings)
 and of the tracker's own boxes filled.
 
-Every clip with masks in ``--clips`` (default ../shared/clips) is tracked once with the default
-TrackerConfig (keep_images=True); the mask variants are computed from that one track's retina and
-mental images. J and F are scored over frames 1..T-1 (frame 0 is given). ``j_mean`` is the mean over
+Every clip with masks in ``--clips`` (default ../shared/clips) is tracked with the default
+TrackerConfig (keep_images=True); its step mask is the pixel-colour segmenter's
+(:mod:`jwnn.track.segment`), and the retina-cell variants are computed from that one track's retina,
+mental and support images. The segmenter's own settings (the grid, the posterior threshold, and
+``mask_cells=0``: the retina-cell colour mask) are each one more track (:data:`SEGMENTER_ROWS`). J and F are scored over frames 1..T-1 (frame 0 is given). ``j_mean`` is the mean over
 clips of the per-clip mean (DAVIS's way), ``j_frames`` the mean over all scored frames and
 ``j_on_target`` the mean over the frames where the tracker's box overlaps the truth box (IoU > 0.5),
 which tells the mask's quality apart from the tracking's. The generated dough clip (where the tracker
 stays on target) is scored apart.
-Also times the mask against the step: the compiled step, the mask's own part alone on the same
-shapes, and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
+Also times the mask against the step: the compiled step with the mask and without it (the
+difference is the mask's cost), and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
 the step's mask refined on the host by GrabCut seeded with it (:func:`jwnn.track.mask.grabcut_refine`),
 beside the step mask without it, and the host seconds per frame of the refinement.
 
@@ -37,6 +39,15 @@ from jwnn.track import mask as track_mask
 DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
 
 
+#: The segmenter's settings scored besides the default (each a track of its own): the mask in retina
+#: cells (the default before the segmenter), other grids and posterior thresholds.
+SEGMENTER_ROWS = (("retina-cell colour mask (mask_cells=0)", {"mask_cells": 0}),
+                  ("segmenter 32x32 cells", {"mask_cells": 32}),
+                  ("segmenter 128x128 cells", {"mask_cells": 128}),
+                  ("segmenter posterior > 0.5", {"mask_posterior": 0.5}),
+                  ("segmenter posterior > 0.7", {"mask_posterior": 0.7}))
+
+
 def variants(thresholds):
     """``(name, threshold, clean, mode)`` of the DRASiW mask variants scored: the step's own mask
     (threshold None: ``StepOutput.mask``; the default two-class tracker's cells whose RAMs vote for the
@@ -51,41 +62,35 @@ def variants(thresholds):
 
 
 def time_mask(res, clip, config: TrackerConfig, reps: int = 100, rounds: int = 5) -> dict:
-    """Seconds per frame of the compiled step (which computes the mask) and of the mask's own part
-    alone, compiled on the same shapes (the RAMs' votes projected back to cells, the threshold and
-    the 3x3 majority), median over interleaved rounds; plus the host upsampling to frame pixels
+    """Seconds per frame of the compiled step with the mask (``outputs=("mi_centre", "mask")``, what
+    the harness asks for) and without it (``("mi_centre",)``) on the same state and frame, median over
+    interleaved rounds: the mask's cost is the difference. Plus the host upsampling to frame pixels
     (needed only to write or score pixel masks)."""
-    from jwnn import mental
-    from jwnn.mapping import make_mapping
-
-    trk, state = start(config, clip.frame(0), clip.first_box)
     frame = jax.device_put(clip.frame(1))
-    bits = config.make_filter().bits_per_cell
-    shape = trk.retina if bits == 1 else (*trk.retina, bits)
-    mapping = make_mapping(shape, config.n, config.seed, config.completion)
-    votes = jax.device_put(np.random.default_rng(0).normal(size=mapping.num_rams).astype(np.float32))
-    mask_part = jax.jit(lambda v: track_mask.cell_mask_of(mental.support_image(v, mapping) > config.mask_threshold))
-    jax.block_until_ready(trk.step(state, frame))
-    jax.block_until_ready(mask_part(votes))
+    calls = {}
+    for name, outputs in (("with", ("mi_centre", "mask")), ("without", ("mi_centre",))):
+        trk, state = start(config, clip.frame(0), clip.first_box, outputs=outputs)
+        jax.block_until_ready(trk.step(state, frame))
+        calls[name] = (trk.step, state)
 
-    def per_call(fn, *args):
+    def per_call(fn, state):
         t0 = time.perf_counter()
         for _ in range(reps):
-            jax.block_until_ready(fn(*args))
+            jax.block_until_ready(fn(state, frame))
         return (time.perf_counter() - t0) / reps
 
-    steps, masks = [], []
+    times = {name: [] for name in calls}
     for _ in range(rounds):
-        steps.append(per_call(trk.step, state, frame))
-        masks.append(per_call(mask_part, votes))
-    step_s, mask_s = float(np.median(steps)), float(np.median(masks))
+        for name, (fn, state) in calls.items():
+            times[name].append(per_call(fn, state))
+    with_s, without_s = float(np.median(times["with"])), float(np.median(times["without"]))
     o = res.outputs
     t0 = time.perf_counter()
     for _ in range(reps):
         track_mask.upsample(o.mask[1], o.box[1], clip.frame_shape)
     up_s = (time.perf_counter() - t0) / reps
-    return {"clip": clip.name, "step_s": step_s, "mask_part_s": mask_s, "mask_share": mask_s / step_s,
-            "upsample_s": up_s}
+    return {"clip": clip.name, "step_s": with_s, "step_without_mask_s": without_s,
+            "mask_part_s": with_s - without_s, "mask_share": (with_s - without_s) / with_s, "upsample_s": up_s}
 
 
 STEP_MASK = "drasiw step mask (StepOutput.mask)"
@@ -95,7 +100,8 @@ REFINED = "step mask + grabcut"
 def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: str = "none") -> dict:
     """Track every clip once and score the mask variants; ``clips``: Clip objects or paths;
     ``refine="grabcut"`` adds the step mask refined by GrabCut (row :data:`REFINED`)."""
-    names = ["gt box filled", "drasiw boxes filled"] + [v[0] for v in variants(thresholds)]
+    rows = SEGMENTER_ROWS if config.mask_cells else ()
+    names = ["gt box filled", "drasiw boxes filled"] + [v[0] for v in variants(thresholds)] + [r[0] for r in rows]
     names += [REFINED] if refine != "none" else []
     refine_s: list[float] = []
     per_clip: dict[str, dict] = {n: {} for n in names}
@@ -117,6 +123,9 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: st
                 sources[name] = track_mask.for_clip(cells, res.outputs.box, clip, mode)
             else:
                 sources[name] = track_mask.result_masks(res, clip, thr, clean, mode)
+        for name, changes in rows:
+            other = track(clip, config.replace(**changes), progress=False, outputs=("mask",))
+            sources[name] = track_mask.for_clip(other.outputs.mask, other.outputs.box, clip)
         if refine != "none":
             t1 = time.perf_counter()
             refined = track_mask.refine_masks(sources[STEP_MASK], clip, res.outputs.box, refine)
@@ -151,8 +160,8 @@ def markdown(out: dict, title: str) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |")
     t = out["timing"]
     if t:
-        lines += ["", f"mask cost ({t['clip']}): step {t['step_s'] * 1e3:.3f} ms, of which the mask part "
-                  f"(votes to cells, threshold, 3x3 majority) alone {t['mask_part_s'] * 1e3:.3f} ms "
+        lines += ["", f"mask cost ({t['clip']}): step with the mask {t['step_s'] * 1e3:.3f} ms, without it "
+                  f"{t['step_without_mask_s'] * 1e3:.3f} ms: the mask costs {t['mask_part_s'] * 1e3:.3f} ms "
                   f"({100 * t['mask_share']:.1f} % of the step); host upsampling to frame pixels "
                   f"{t['upsample_s'] * 1e6:.0f} us per frame"]
     if out.get("refine_s_per_frame"):

@@ -464,12 +464,21 @@ def ref_open_close(on) -> np.ndarray:
 
 
 def ref_segment(obj, rest, bins_idx, inside, threshold: float) -> np.ndarray:
-    """The segmenter's mask from the bins of the grid's cells (jwnn.track.segment.segment)."""
-    total = obj + rest
-    post = np.where(total > 0, obj / np.where(total > 0, total, 1.0), 0.0)
-    return ref_open_close((post[bins_idx] > threshold) & inside)
+    """The segmenter's mask from the bins ``[h, w, C]`` of the grid's cells (jwnn.track.segment.segment):
+    naive Bayes over the C histograms."""
+    h, w, _ = bins_idx.shape
+    post = np.zeros((h, w))
+    for u in range(h):
+        for v in range(w):
+            po = np.prod([obj[i] for i in bins_idx[u, v]])
+            pr = np.prod([rest[i] for i in bins_idx[u, v]])
+            post[u, v] = po / (po + pr) if po + pr > 0 else 0.0
+    return ref_open_close((post > threshold) & inside)
 
 
 def ref_density(idx, weight, k: int) -> np.ndarray:
-    c = np.bincount(np.ravel(idx), weights=np.ravel(weight).astype(np.float64), minlength=k)
+    """Densities of the bins ``idx [..., C]`` counted with ``weight [...]`` (every code of a cell)."""
+    idx = np.asarray(idx)
+    w = np.broadcast_to(np.asarray(weight, np.float64)[..., None], idx.shape)
+    c = np.bincount(idx.ravel(), weights=w.ravel(), minlength=k)
     return c / max(c.sum(), 1.0)

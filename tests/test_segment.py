@@ -12,7 +12,8 @@ from jwnn.clips import make_dough_clip
 from jwnn.track import TrackerConfig, mask as MK, segment as SG, track
 import reference as ref
 
-K = SG.BINS[0] * SG.BINS[1] * SG.BINS[2]
+K = SG.n_bins()
+K_HSV = SG.BINS[0] * SG.BINS[1] * SG.BINS[2]
 _grid = jax.jit(SG.grid_sample, static_argnums=(4, 5))
 
 
@@ -39,16 +40,21 @@ def test_grid_sample_equals_the_reference(case, cells, samples):
 
 @settings(max_examples=40, deadline=None)
 @given(arrays(np.uint8, (40, 3)))
-def test_colour_bins_equal_colorsys(rgb):
+def test_colour_bins_equal_colorsys_and_the_rgb_cube(rgb):
     got = np.asarray(SG.colour_bins(jnp.asarray(rgb, jnp.float32)))
-    for c, g in zip(rgb, got):
-        want, edge = ref.ref_hsv_bin(c, SG.BINS)
+    assert got.shape == (len(rgb), 2)
+    q = SG.RGB_LEVELS
+    step = 256 // 2**SG.LUT_BITS
+    for c, (g_hsv, g_rgb) in zip(rgb, got):
+        want, edge = ref.ref_hsv_bin(c // step * step + step / 2, SG.BINS)  # the quantised colour's centre
         if edge > 1e-4:  # on a bin edge float32 and float64 may round apart
-            assert g == want, (c, g, want)
+            assert g_hsv == want, (c, g_hsv, want)
+        r, g, b = (int(v) * q // 256 for v in c)
+        assert g_rgb == K_HSV + (r * q + g) * q + b
 
 
 @settings(max_examples=40, deadline=None)
-@given(arrays(np.int32, (5, 6), elements=st.integers(0, K - 1)), arrays(bool, (5, 6)))
+@given(arrays(np.int32, (5, 6, 2), elements=st.integers(0, K - 1)), arrays(bool, (5, 6)))
 def test_densities_equal_the_reference(idx, weight):
     got = np.asarray(SG.densities(jnp.asarray(idx), jnp.asarray(weight), K))
     np.testing.assert_allclose(got, ref.ref_density(idx, weight, K), atol=1e-6)
@@ -79,15 +85,17 @@ def test_segment_and_update_equal_the_reference(seed, threshold, learn):
 
     new = SG.update(model, jnp.asarray(frame), pos, size, hw, cells, mask, idx, inside, jnp.asarray(learn))
     grown = np.asarray(size) * SG.RING
+    rc = min(cells, SG.RING_CELLS)
     ring, ring_in = ref.ref_grid_sample(frame, np.asarray(pos) - (grown - np.asarray(size)) / 2, grown, (30, 40),
-                                        cells, SG.SAMPLES)
-    u = (np.arange(cells) + 0.5) / cells * SG.RING - (SG.RING - 1) / 2
+                                        rc, SG.RING_SAMPLES)
+    u = (np.arange(rc) + 0.5) / rc * SG.RING - (SG.RING - 1) / 2
     out = (u < 0) | (u >= 1)
     ring_on = ring_in & (out[:, None] | out[None, :])
     ring_idx = np.asarray(SG.colour_bins(jnp.asarray(ring, jnp.float32)))
     obj_w = want if want.sum() >= SG.MIN_SHARE * cells * cells else want_in
     rate = SG.RATE if learn else 0.0
-    want_obj = (1 - rate) * np.asarray(model.obj) + rate * ref.ref_density(want_idx, obj_w, K)
+    st = SG.UPDATE_STRIDE
+    want_obj = (1 - rate) * np.asarray(model.obj) + rate * ref.ref_density(want_idx[::st, ::st], obj_w[::st, ::st], K)
     want_rest = (1 - rate) * np.asarray(model.rest) + rate * ref.ref_density(ring_idx, ring_on, K)
     np.testing.assert_allclose(np.asarray(new.obj), want_obj, atol=1e-6)
     np.testing.assert_allclose(np.asarray(new.rest), want_rest, atol=1e-6)
@@ -98,8 +106,9 @@ def test_init_is_the_box_against_its_ring():
     frame[...] = (0, 0, 255)  # blue surroundings
     frame[10:30, 10:30] = (255, 0, 0)  # a red box
     model = SG.init(jnp.asarray(frame), jnp.array([10.0, 10.0]), jnp.array([20.0, 20.0]), jnp.array([40.0, 40.0]), 8)
-    red, blue = (int(SG.colour_bins(jnp.asarray(c, jnp.float32))) for c in ((255, 0, 0), (0, 0, 255)))
-    assert float(model.obj[red]) == pytest.approx(1.0) and float(model.rest[blue]) == pytest.approx(1.0)
+    red, blue = (np.asarray(SG.colour_bins(jnp.asarray(c, jnp.float32))) for c in ((255, 0, 0), (0, 0, 255)))
+    assert np.asarray(model.obj)[red] == pytest.approx([0.5, 0.5])  # each of the two histograms sums to 1/2
+    assert np.asarray(model.rest)[blue] == pytest.approx([0.5, 0.5])
     mask, _, _ = SG.segment(model, jnp.asarray(frame), jnp.array([10.0, 10.0]), jnp.array([20.0, 20.0]),
                             jnp.array([40.0, 40.0]), 8, 0.6)
     assert np.asarray(mask).all()
@@ -113,7 +122,9 @@ def test_an_empty_mask_learns_the_box_and_nothing_seen_keeps_the_model():
     empty = jnp.zeros((8, 8), bool)
     _, idx, inside = SG.segment(model, frame, pos, size, hw, 8, 0.6)
     new = SG.update(model, frame, pos, size, hw, 8, empty, idx, inside, jnp.asarray(True))
-    want = (1 - SG.RATE) * np.asarray(model.obj) + SG.RATE * ref.ref_density(np.asarray(idx), np.asarray(inside), K)
+    st = SG.UPDATE_STRIDE
+    want = (1 - SG.RATE) * np.asarray(model.obj) + SG.RATE * ref.ref_density(np.asarray(idx)[::st, ::st],
+                                                                               np.asarray(inside)[::st, ::st], K)
     np.testing.assert_allclose(np.asarray(new.obj), want, atol=1e-6)
     off = jnp.array([100.0, 100.0])  # a box wholly off the (real) frame: no cell inside, nothing learned
     _, idx, inside = SG.segment(model, frame, off, size, hw, 8, 0.6)
@@ -129,7 +140,8 @@ def dough():
 
 def test_the_default_segments_the_dough(dough):
     res = track(dough, progress=False, outputs=("mask",))
-    assert res.outputs.mask.shape == (len(dough), 64, 64)
+    cells = TrackerConfig().mask_cells
+    assert res.outputs.mask.shape == (len(dough), cells, cells)
     masks = MK.for_clip(res.outputs.mask, res.outputs.box, dough)
     j = np.array([M.jaccard(masks[i], dough.mask(i)) for i in range(1, len(dough))])
     box_j = np.array([M.jaccard(M.box_mask(res.boxes[i], dough.frame_shape), dough.mask(i))

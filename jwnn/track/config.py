@@ -121,8 +121,8 @@ class TrackerConfig:
     subcell: bool = True
     mask_threshold: float = 0.0
     mask_source: str = "colour"
-    mask_cells: int = 64
-    mask_posterior: float = 0.6
+    mask_cells: int = 128
+    mask_posterior: float = 0.8
     box_refit: float = 0.0
     box_fit: float = 0.3
     recover: bool = True

@@ -1,43 +1,55 @@
 """The pixel-colour segmenter: the tracker's object mask on a fine grid over the box.
 
 The retina has at most ``max_cells`` (16) cells a side, too coarse for a mask; this module makes the
-mask on a grid of ``M x M`` cells over the box (``mask_cells``, 64 by default), each cell the mean of
-2 x 2 frame reads. Every cell's colour falls in one of ``BINS`` joint HSV bins (32 hues, 8
-saturations, 8 values: finer than the retina's 16 x 4 x 4 likelihood code, which mixes a dancer's
-skin with the wall behind her), and the mask holds the cells whose posterior
+mask on a grid of ``M x M`` cells over the box (``mask_cells``, 128 by default; ``SAMPLES`` reads per
+cell side). Every cell's colour falls in one of ``BINS`` joint HSV bins (32 hues, 8 saturations, 8
+values: finer than the retina's 16 x 4 x 4 likelihood code, which mixes a dancer's skin with the
+wall behind her) and one of ``RGB_LEVELS**3`` joint RGB bins. The mask holds the cells whose
+posterior, the two histograms read as independent (naive Bayes),
 
-    p(object | bin) = d_obj(bin) / (d_obj(bin) + d_rest(bin))
+    p(object | colour) = d_obj(hsv) d_obj(rgb) / (d_obj(hsv) d_obj(rgb) + d_rest(hsv) d_rest(rgb))
 
-is above ``threshold`` (0.6), with ``d_obj`` and ``d_rest`` two colour densities (:class:`SegModel`);
-a 3 x 3 opening then closing cleans it (:func:`jwnn.track.mask.open_close`).
+is above ``threshold`` (``mask_posterior``, 0.8), with ``d_obj`` and ``d_rest`` the colour densities of
+the object and the surroundings (:class:`SegModel`); a 3 x 3 opening then closing cleans it
+(:func:`jwnn.track.mask.open_close`).
 
 The model is made on the first frame from the box (object) against the ring around it (the box grown
-``RING`` times, less the box: the surroundings), then learns from its own masks: after each frame
-that the tracker learned from, ``d_obj`` moves at ``RATE`` towards the colours of the mask's cells
-(of the box's cells while the mask is nearly empty) and ``d_rest`` towards the ring's colours. Pure
-functions over a small pytree, so the segmenter sits inside the compiled step and batches with vmap.
+``RING`` times, less the box: the surroundings, on a grid of at most ``RING_CELLS`` cells a side),
+then learns from its own masks: after each frame that the tracker learned from, ``d_obj`` moves at
+``RATE`` towards the colours of the mask's cells (every ``UPDATE_STRIDE``-th cell per axis; the box's
+cells while the mask is nearly empty) and ``d_rest`` towards the ring's colours. Pure functions over
+a small pytree, so the segmenter sits inside the compiled step and batches with vmap.
 
-The bins, the threshold, the ring and the rate were measured on the 13 DAVIS clips of ../shared/clips
-(experiments/segmentation.py and its results file): the finer hue bins are most of the gain.
+The settings were measured on the 13 DAVIS clips of ../shared/clips (experiments/segmentation.py,
+results in experiments/results/segmentation.md): the finer hue bins and the finer grid are most of the
+gain over the retina-cell mask, the RGB histogram and the threshold 0.8 a little more.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 from jwnn.track.mask import open_close
 
-__all__ = ["BINS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "SegModel", "grid_sample", "colour_bins",
-           "densities", "init", "posterior", "segment", "update"]
+__all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
+           "UPDATE_STRIDE", "SegModel", "grid_sample", "n_bins", "colour_bins", "densities", "init", "posterior",
+           "segment", "update"]
 
 BINS = (32, 8, 8)  # joint HSV bins (hue, saturation, value) of the segmenter's colour model
+RGB_LEVELS = 16  # and joint RGB bins, this many levels a channel (0: the HSV histogram alone)
+LUT_BITS = 6  # the HSV bin is looked up from the colour quantised to this many bits a channel
 RING = 2.0  # the surroundings: the box grown this many times (about its centre), less the box
 RATE = 0.1  # how far the model moves towards the current frame's colours after a learned frame
 MIN_SHARE = 0.02  # below this share of the grid's cells the mask is too small to learn from (the box instead)
-SAMPLES = 2  # reads per cell side on the grid (each cell is the mean of SAMPLES x SAMPLES reads)
+SAMPLES = 1  # reads per cell side on the mask's grid (a cell is the mean of SAMPLES x SAMPLES reads)
+RING_CELLS = 48  # the ring's grid: at most this many cells a side (it only feeds the surroundings' histograms)
+RING_SAMPLES = 2  # reads per cell side on the ring's grid
+UPDATE_STRIDE = 2  # the object's histograms learn from every UPDATE_STRIDE-th cell of the mask's grid per axis
 
 
 class SegModel(NamedTuple):
@@ -65,28 +77,56 @@ def grid_sample(frame, pos, size, frame_hw, cells: int, samples: int = SAMPLES):
 
     iy, in_y = axis(0)
     ix, in_x = axis(1)
-    rows = jnp.take(frame, iy, axis=0, mode="clip")  # [cells*s, W, 3]
-    pix = jnp.take(rows, ix, axis=1, mode="clip").astype(jnp.float32)  # [cells*s, cells*s, 3]
+    rows = frame.at[iy].get(mode="promise_in_bounds")  # [cells*s, W, 3] (the indices are clipped above)
+    pix = rows.at[:, ix].get(mode="promise_in_bounds").astype(jnp.float32)  # [cells*s, cells*s, 3]
     return pix.reshape(cells, s, cells, s, 3).mean(axis=(1, 3)), in_y[:, None] & in_x[None, :]
 
 
-def colour_bins(region, bins: tuple = BINS):
-    """``[..., 3]`` RGB in 0..255 -> ``[...]`` int32 joint HSV bin (:func:`jwnn.encode.gregor.hsv_bins`)."""
-    return hsv_bins(rgb_to_hsv(region), bins)
+def n_bins() -> int:
+    """The length of the model's densities: the HSV bins, then the RGB bins."""
+    return BINS[0] * BINS[1] * BINS[2] + (RGB_LEVELS**3 if RGB_LEVELS else 0)
+
+
+@lru_cache(maxsize=4)
+def _hsv_table(bins: tuple, bits: int) -> np.ndarray:
+    """``[2**(3 bits)]`` int32: the HSV bin (:func:`jwnn.encode.gregor.hsv_bins`) of the centre of
+    every quantised RGB colour, indexed ``(r << 2 bits) | (g << bits) | b``."""
+    q = 2**bits
+    c = (np.arange(q, dtype=np.float32) + 0.5) * (256.0 / q)
+    rgb = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
+    with jax.ensure_compile_time_eval():  # a constant, also when first asked for inside a trace
+        return np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), bins), np.int16)
+
+
+def colour_bins(region):
+    """``[..., 3]`` RGB in 0..255 -> ``[..., C]`` int32: each cell's joint HSV bin and, after the HSV
+    bins, its joint RGB bin (C = 2; C = 1 with ``RGB_LEVELS = 0``): two histograms of one cell, read
+    as independent (naive Bayes). The HSV bin is that of the colour quantised to ``LUT_BITS`` bits a
+    channel (its cell centre, :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is
+    the colour quantised to ``RGB_LEVELS`` levels a channel."""
+    q = jnp.clip(jnp.floor(region * (2**LUT_BITS / 256.0)), 0, 2**LUT_BITS - 1).astype(jnp.int32)  # [..., 3]
+    key = (q[..., 0] << (2 * LUT_BITS)) | (q[..., 1] << LUT_BITS) | q[..., 2]
+    codes = [jnp.asarray(_hsv_table(tuple(BINS), LUT_BITS)).at[key].get(mode="promise_in_bounds").astype(jnp.int32)]
+    if RGB_LEVELS:
+        r = jnp.clip(jnp.floor(region * (RGB_LEVELS / 256.0)), 0, RGB_LEVELS - 1).astype(jnp.int32)
+        codes.append(BINS[0] * BINS[1] * BINS[2] + (r[..., 0] * RGB_LEVELS + r[..., 1]) * RGB_LEVELS + r[..., 2])
+    return jnp.stack(codes, -1)
 
 
 def densities(idx, weight, k: int):
-    """``[K]`` float32 density of the bins ``idx`` counted with ``weight`` (0 / 1 per cell); all zero
-    when no cell counts."""
-    counts = jnp.zeros(k, jnp.float32).at[idx.reshape(-1)].add(weight.reshape(-1).astype(jnp.float32))
+    """``[K]`` float32 densities of the bins ``idx [..., C]`` counted with ``weight [...]`` (0 / 1 per
+    cell): each of the C histograms sums to 1 / C (all zero when no cell counts)."""
+    w = jnp.broadcast_to(weight.astype(jnp.float32)[..., None], idx.shape)
+    counts = jnp.zeros(k, jnp.float32).at[idx.reshape(-1)].add(w.reshape(-1), mode="promise_in_bounds")
     return counts / jnp.maximum(counts.sum(), 1.0)
 
 
 def _ring(frame, pos, size, frame_hw, cells: int):
-    """The bins ``[cells, cells]`` of the box grown ``RING`` times and which of them are surroundings
-    (inside the frame, outside the box)."""
+    """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(cells, RING_CELLS)``) and
+    which of its cells are surroundings ``[c, c]`` (inside the frame, outside the box)."""
     grown = size * RING
-    region, inside = grid_sample(frame, pos - (grown - size) / 2, grown, frame_hw, cells)
+    cells = min(cells, RING_CELLS)
+    region, inside = grid_sample(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
     u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
     out_y, out_x = (u < 0) | (u >= 1), (u < 0) | (u >= 1)
     return colour_bins(region), inside & (out_y[:, None] | out_x[None, :])
@@ -94,24 +134,24 @@ def _ring(frame, pos, size, frame_hw, cells: int):
 
 def init(frame, pos, size, frame_hw, cells: int) -> SegModel:
     """The model of the first frame: the box's colours (object) against its ring's (surroundings)."""
-    k = BINS[0] * BINS[1] * BINS[2]
-    region, inside = grid_sample(frame, pos, size, frame_hw, cells)
+    k = n_bins()
+    region, inside = grid_sample(frame, pos, size, frame_hw, cells, SAMPLES)
     ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
     return SegModel(densities(colour_bins(region), inside, k), densities(ring_idx, ring_on, k))
 
 
 def posterior(model: SegModel, idx):
-    """``p(object | bin)`` of the bins ``idx`` (0 for a bin neither density has seen)."""
-    pf, pr = model
-    total = pf + pr
-    post = jnp.where(total > 0, pf / jnp.maximum(total, 1e-12), 0.0)
-    return post[idx]
+    """``p(object | colour)`` of cells with bins ``idx [..., C]``: the product of the C object
+    densities against the product of the surroundings' (0 where neither has seen the colour)."""
+    take = lambda d: d.at[idx].get(mode="promise_in_bounds").prod(-1)
+    po, pr = take(model.obj), take(model.rest)
+    return po / jnp.maximum(po + pr, 1e-30)
 
 
 def segment(model: SegModel, frame, pos, size, frame_hw, cells: int, threshold: float):
-    """``(mask [cells, cells] bool over the box, bins [cells, cells], inside [cells, cells])``: the
+    """``(mask [cells, cells] bool over the box, bins [cells, cells, C], inside [cells, cells])``: the
     cells whose posterior is above ``threshold``, opened then closed (3 x 3)."""
-    region, inside = grid_sample(frame, pos, size, frame_hw, cells)
+    region, inside = grid_sample(frame, pos, size, frame_hw, cells, SAMPLES)
     idx = colour_bins(region)
     mask = open_close((posterior(model, idx) > threshold) & inside)
     return mask, idx, inside
@@ -123,7 +163,8 @@ def update(model: SegModel, frame, pos, size, frame_hw, cells: int, mask, idx, i
     holds under ``MIN_SHARE`` of the grid) and the ring's."""
     k = model.obj.shape[0]
     enough = mask.sum() >= MIN_SHARE * cells * cells
-    obj = densities(idx, jnp.where(enough, mask, inside), k)
+    st = UPDATE_STRIDE
+    obj = densities(idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st], k)
     ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
     rest = densities(ring_idx, ring_on, k)
     rate = jnp.where(learn, RATE, 0.0)
