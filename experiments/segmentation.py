@@ -43,9 +43,9 @@ DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
 #: cells (the default before the segmenter), other grids and posterior thresholds.
 SEGMENTER_ROWS = (("retina-cell colour mask (mask_cells=0)", {"mask_cells": 0}),
                   ("segmenter 32x32 cells", {"mask_cells": 32}),
-                  ("segmenter 128x128 cells", {"mask_cells": 128}),
-                  ("segmenter posterior > 0.5", {"mask_posterior": 0.5}),
-                  ("segmenter posterior > 0.7", {"mask_posterior": 0.7}))
+                  ("segmenter 64x64 cells", {"mask_cells": 64}),
+                  ("segmenter posterior > 0.6", {"mask_posterior": 0.6}),
+                  ("segmenter posterior > 0.9", {"mask_posterior": 0.9}))
 
 
 def variants(thresholds):
