@@ -9,8 +9,10 @@ tracking is timed. All runs use the default TrackerConfig and one common retina 
 the clips' own grids), so they share one compiled step:
 
 - scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
-  as one ``lax.scan`` (``jwnn.track.engine.scan_clip``) vs all of them as the scan vmapped over clips
-  (``scan_clips``), all at once and in chunks of ``--lanes`` clips, total frames/s (keys: lanes), and
+  as one ``lax.scan`` (``jwnn.track.engine.scan_clip``; ``one_clip``: clip 0, ``alone_in_turn``: every
+  clip alone, one after the other) vs all of them through ``scan_clips``: as concurrent scans
+  (``concurrent``, its default: ``--threads`` at a time) and as the scan vmapped over chunks of
+  ``--lanes`` clips and all at once (``vmapL``); total frames/s, the ratios to one clip alone, and
   whether the batched boxes equal the clip's boxes alone;
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
@@ -21,7 +23,9 @@ the clips' own grids), so they share one compiled step:
 ``--preset paper`` runs the papers' tracker instead of the default; ``--no-lanes`` only the scan path.
 Prints one JSON line. The CPU may be shared with other work: the figures are indicative.
 
-Measured (2 cores shared by other work, 16 clips x 40 frames padded to 854 x 640): the paper preset's
+Measured (2 cores, 16 clips x 40 frames padded to 854 x 640): one clip's scan keeps one core busy
+(CPU time / wall time 0.99), so the concurrent scans run at up to ~1.8x the clips alone in turn
+when the second core is free, and at ~1.05x when other work holds it. The vmapped scans: the paper preset's
 integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
 0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
@@ -96,23 +100,31 @@ def padded(clips):
     return out, np.stack([c.first_box for c in clips]), np.array([c.frame_shape for c in clips], np.float32)
 
 
-def scan_runs(clips, config, grid, repeats, lanes):
-    """Best total frames/s of one clip alone and of all of them batched, both through the scan path,
-    and whether the batched boxes equal each clip's alone."""
+def scan_runs(clips, config, grid, repeats, lanes, threads=None):
+    """Total frames/s through the scan path, ``repeats`` times interleaved: one clip alone (clip 0),
+    every clip alone one after the other, all of them as concurrent scans (``scan_clips``' default,
+    ``threads`` at a time) and as vmapped chunks of each of ``lanes`` clips; and whether the batched
+    boxes equal each clip's alone (concurrent: every clip; vmapped: the first 4)."""
     from jwnn.track import engine
     from jwnn.track.tracker import BOX_ONLY
 
     frames, boxes, hw = padded(clips)
-    one, many = [], {L: [] for L in lanes}
+    alone = lambda k: engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k])
+    ref = [alone(k) for k in range(len(clips))]  # compiles; the reference boxes
+    runs = {"one_clip": [], "alone_in_turn": [], "concurrent": [], **{f"vmap{L}": [] for L in lanes}}
+    same = {"concurrent": True, **{f"vmap{L}": True for L in lanes}}
     for _ in range(repeats):
-        a = engine.scan_clip(config, frames[0], boxes[0], BOX_ONLY, grid, hw[0])
-        one.append(a.timing.fps)
+        runs["one_clip"].append(alone(0).timing.fps)
+        seq = [alone(k).timing for k in range(len(clips))]
+        runs["alone_in_turn"].append(sum(t.stepped for t in seq) / sum(t.step_seconds for t in seq))
+        b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, threads=threads)
+        runs["concurrent"].append(b.timing.fps)
+        same["concurrent"] &= all(np.array_equal(r.outputs.box, b.outputs.box[k]) for k, r in enumerate(ref))
         for L in lanes:
             b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
-            many[L].append(b.timing.fps)
-    same = all(np.array_equal(engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k]).outputs.box,
-                              b.outputs.box[k]) for k in range(min(len(clips), 4)))
-    return max(one), {L: max(v) for L, v in many.items()}, same, one, many
+            runs[f"vmap{L}"].append(b.timing.fps)
+            same[f"vmap{L}"] &= all(np.array_equal(ref[k].outputs.box, b.outputs.box[k]) for k in range(min(len(clips), 4)))
+    return runs, same
 
 
 def batch_run(clips, config, grid, devices=None):
@@ -129,6 +141,8 @@ def batch_run(clips, config, grid, devices=None):
 def devices_check(args) -> dict:
     """Run in a subprocess with 4 fake CPU devices: 4 devices vs 1, identical?"""
     import jax
+
+    from jwnn.track.engine import usable_cores
 
     config, clips, grid = setup(args)
     four, fps4, g4 = batch_run(clips, config, grid)
@@ -158,6 +172,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
     ap.add_argument("--preset", choices=("default", "paper"), default="default")
     ap.add_argument("--lanes", default="2,4", help="clips per vmapped scan to try besides all of them")
+    ap.add_argument("--threads", type=int, default=None, help="concurrent scans (default: the usable cores)")
     ap.add_argument("--no-lanes", action="store_true", help="only the scan path (skip the lane scheduler and the devices check)")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -166,15 +181,23 @@ def main():
         return
     import jax
 
+    from jwnn.track.engine import usable_cores
+
     config, clips, grid = setup(args)
     lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
-    scan_one, scan_many, scan_same, one_runs, many_runs = scan_runs(clips, config, grid, args.repeats, lanes)
+    runs, same = scan_runs(clips, config, grid, args.repeats, lanes, args.threads)
+    best = {k: max(v) for k, v in runs.items()}
     scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
-            "scan_fps_one_clip": round(scan_one, 1),
-            "scan_fps_batch_total": {L: round(v, 1) for L, v in scan_many.items()},
-            "scan_ratio": {L: round(v / scan_one, 3) for L, v in scan_many.items()},
-            "scan_batch_equals_alone": scan_same, "scan_one_runs": [round(v, 1) for v in one_runs],
-            "scan_batch_runs": {L: [round(v, 1) for v in vs] for L, vs in many_runs.items()}}
+            "load_before": os.getloadavg()[0], "usable_cores": usable_cores(),
+            "scan_fps": {k: round(v, 1) for k, v in best.items()},
+            # the batch against one clip alone: clip 0, and the same clips alone one after the other
+            "scan_ratio": {k: round(v / best["one_clip"], 3) for k, v in best.items() if k != "one_clip"},
+            "scan_ratio_to_alone_in_turn": {k: round(v / best["alone_in_turn"], 3) for k, v in best.items()
+                                            if k not in ("one_clip", "alone_in_turn")},
+            # repeat by repeat (the pairs ran next to each other): concurrent / alone in turn
+            "concurrent_over_alone_per_repeat": [round(a / b, 3) for a, b in zip(runs["concurrent"], runs["alone_in_turn"])],
+            "load_after": os.getloadavg()[0],
+            "scan_batch_equals_alone": same, "scan_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
     if args.no_lanes:
         print(json.dumps(scan))
         return

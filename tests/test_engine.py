@@ -41,10 +41,21 @@ def test_scan_reproduces_the_paper_golden_on_the_dough_clip():
 
 
 @pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
+    clips = [blob_clip(T=8, seed=s) for s in range(3)]
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
+    batch = track_batch(clips, cfg, threads=2)  # each clip its own scan, two at a time
+    for a, b in zip(alone, batch):
+        for f, x, y in zip(a.outputs._fields, a.outputs, b.outputs):
+            assert np.array_equal(x, y), f
+    assert batch[0].path == "scan" and np.isfinite(batch[0].fps)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
 def test_vmapped_batch_equals_each_clip_alone(cfg):
     clips = [blob_clip(T=8, seed=s) for s in range(3)]
     alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
-    batch = track_batch(clips, cfg)
+    batch = track_batch(clips, cfg, lanes=3)
     for a, b in zip(alone, batch):
         if cfg is PAPER:  # integer counts: bit for bit
             assert np.array_equal(a.boxes, b.boxes)
@@ -127,10 +138,13 @@ def test_batch_in_chunks_of_lanes_equals_all_at_once():
     clips = [blob_clip(T=6, seed=s) for s in range(3)]
     frames = np.stack([c.frames for c in clips])
     boxes = np.stack([c.first_box for c in clips])
-    whole = engine.scan_clips(PAPER, frames, boxes)
+    whole = engine.scan_clips(PAPER, frames, boxes, lanes=3)
     chunks = engine.scan_clips(PAPER, frames, boxes, lanes=2)  # 2 + 1 (filled up with a copy)
+    threaded = engine.scan_clips(PAPER, frames, boxes, threads=2)  # the default: concurrent scans
     assert np.array_equal(whole.outputs.box, chunks.outputs.box) and chunks.timing.clips == 3
-    assert chunks.timing.stepped == 15
+    assert np.array_equal(whole.outputs.box, threaded.outputs.box) and threaded.timing.clips == 3
+    assert chunks.timing.stepped == 15 and threaded.timing.stepped == 15
+    assert jax.tree.leaves(threaded.state)[0].shape[0] == 3  # each clip's last state, clip axis first
 
 
 def test_batched_step_scans_only_when_a_clip_is_lost_and_equals_vmap():
@@ -141,6 +155,6 @@ def test_batched_step_scans_only_when_a_clip_is_lost_and_equals_vmap():
     cfg = TrackerConfig()
     alone = [track(c, cfg, progress=False, keep_images=False) for c in (lost, other)]
     assert alone[0].outputs.learned.size and not alone[0].outputs.learned[16:25].any()  # it did get lost
-    batch = track_batch([lost, other], cfg)
+    batch = track_batch([lost, other], cfg, lanes=2)  # vmapped: batch_step
     for a, b in zip(alone, batch):
         assert np.allclose(a.boxes, b.boxes, atol=1e-3)  # float scores: vmap may sum in another order

@@ -8,8 +8,9 @@
 - :func:`scan_clip`: frames already in memory ``[T, H, W, 3]``, the whole clip as one ``lax.scan``
   over the step: no host round trip a frame; the same boxes bit for bit as the host loop
   (tests/test_engine.py).
-- :func:`scan_clips`: ``B`` clips of one frame size, length and retina grid, the scan ``vmap``-ed over
-  the clip axis: the same boxes as each clip alone.
+- :func:`scan_clips`: ``B`` clips of one frame size, length and retina grid: each clip its own scan,
+  several at once from threads (bit for bit each clip alone), or the scan ``vmap``-ed over chunks
+  of clips (``lanes=``).
 - :func:`run_lanes`: many clips of any length, streamed from the host in lockstep lanes (a
   :class:`Group` is one config and retina grid; a lane tracks its clips one after the other, frames
   decoded in threads one step ahead, the lane axis sharded over the local devices); the engine of
@@ -210,6 +211,14 @@ def _scan(trk, state, first, rest_frames, T, clips, compile_s) -> tuple:
     return state, fetch(first), fetch(outs), timing.Timing(T, step_s, compile_s + c, decode_s, "scan", clips)
 
 
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where there is none)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> ScanRun:
     """Track frames ``[T, H, W, 3]`` from ``box`` on frame 0, frames 1..T-1 as one ``lax.scan``.
 
@@ -229,26 +238,37 @@ def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> Sc
     return ScanRun(join_first(first, outs, T), state, t, trk.retina)
 
 
-def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, lanes: int | None = None) -> ScanRun:
-    """``B`` clips ``[B, T, H, W, 3]`` from ``boxes [B, 4]``: the scan ``vmap``-ed over clips.
+def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, lanes: int | None = None,
+               threads: int | None = None) -> ScanRun:
+    """``B`` clips ``[B, T, H, W, 3]`` from ``boxes [B, 4]``, through one compiled scan.
 
     The clips share one compiled step: their first boxes must give the same retina grid
     (``config.retina_for``) unless ``grid`` is given (each clip's cells are then its box / grid, as in
     :mod:`jwnn.evaluate.batch`); ``frame_hw [B, 2]``: each clip's real frame size when the frames
-    are padded to one size. ``lanes``: clips per vmapped scan (default all ``B``); the clips run in
-    chunks of ``lanes`` one after the other through one compiled scan (the last chunk is filled up
-    with copies of its first clip, whose results are dropped), which keeps the memories of a chunk
-    in the CPU's caches. Each clip is tracked as alone on the same grid (bit for bit with integer
-    counts, the paper preset; the default's float scores may be summed in another order under vmap).
+    are padded to one size.
+
+    Scheduling. By default (``lanes=None``) each clip is its own scan, the one :func:`scan_clip`
+    runs, and ``threads`` of them (default :func:`usable_cores`) run at once: one clip's scan keeps
+    about one core busy, and XLA runs executions from several threads concurrently (it releases the
+    GIL while one runs), so on a 2-core CPU two clips take about the time of one; each clip's
+    outputs are those of the clip alone, bit for bit; ``timing.step_seconds`` is the wall time of the
+    concurrent scans (the frames go to the device and the clips are initialised before). ``lanes=L`` instead ``vmap``-s the
+    scan over chunks of ``L`` clips, run one after the other (the last chunk is filled up with copies
+    of its first clip, whose results are dropped); each clip is tracked as alone on the same grid
+    (bit for bit with integer counts, the paper preset; the default's float scores may be summed in
+    another order under vmap). Measured on 2 cores, the vmapped chunks are slower than the clips one
+    after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
     boxes = np.asarray(boxes, np.float32).reshape(B, 4)
     hw = np.tile(np.float32(frames.shape[2:4]), (B, 1)) if frame_hw is None else np.asarray(frame_hw, np.float32)
-    L = B if lanes is None else max(1, min(int(lanes), B))
     t0 = timing.now()
     trk = _tracker_for(config, boxes, grid, outputs)
     compile_s = timing.now() - t0
+    if lanes is None:
+        return _concurrent_scans(trk, frames, boxes, hw, threads or usable_cores(), compile_s)
+    L = max(1, min(int(lanes), B))
     per_clip, total, state = [], timing.Timing(T, 0.0, 0.0, 0.0, "scan", 0), None
     for a in range(0, B, L):
         idx = list(range(a, min(a + L, B)))
@@ -264,6 +284,32 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
                      for k in range(t.clips)]
     stacked = StepOutput(*[np.stack(f) for f in zip(*per_clip)])
     return ScanRun(stacked, state, total._replace(compile_seconds=total.compile_seconds + compile_s), trk.retina)
+
+
+def _concurrent_scans(trk, frames, boxes, hw, threads: int, compile_s: float) -> ScanRun:
+    """Each clip as its own scan (:func:`scan_clip`'s executable), ``threads`` clips at a time.
+
+    In three phases, so that the step time holds stepping alone: every clip's frames to the device
+    (decode), every clip's init and the compilation (compile), then the scans, concurrently (step:
+    the wall time of that phase)."""
+    B, T = frames.shape[:2]
+    t0 = timing.now()
+    rest = jax.block_until_ready([jax.device_put(frames[k, 1:]) for k in range(B)])
+    decode_s = timing.now() - t0
+    t0 = timing.now()
+    states = [trk.init(frames[k, 0], boxes[k], hw[k]) for k in range(B)]
+    firsts = fetch([trk.output(s) for s in states])
+    exe, _ = _compiled_scan(trk, states[0], rest[0], False)
+    compile_s += timing.now() - t0
+    run = lambda k: jax.block_until_ready(exe(states[k], rest[k]))
+    t0 = timing.now()
+    with ThreadPoolExecutor(max_workers=max(1, min(int(threads), B))) as pool:
+        runs = list(pool.map(run, range(B)))
+    step_s = timing.now() - t0
+    per_clip = [join_first(first, fetch(outs), T) for first, (_, outs) in zip(firsts, runs)]
+    states = jax.tree.map(lambda *xs: jnp.stack(xs), *[r[0] for r in runs])
+    total = timing.Timing(T, step_s, compile_s, decode_s, "scan", B)
+    return ScanRun(StepOutput(*[np.stack(f) for f in zip(*per_clip)]), states, total, trk.retina)
 
 
 _VINITS: dict = {}

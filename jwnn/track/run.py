@@ -118,10 +118,12 @@ def _track_host(clip: Clip, config: TrackerConfig, want: frozenset, progress: bo
                        run.failure, "host")
 
 
-def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_images: bool = False) -> list[TrackResult]:
-    """Track in-memory clips of one frame size, length and retina grid as one vmapped scan
-    (:func:`jwnn.track.engine.scan_clips`); each result equals the clip tracked alone. The batch's
-    stepping time is shared equally by its clips (``step_seconds``)."""
+def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_images: bool = False,
+                lanes: int | None = None, threads: int | None = None) -> list[TrackResult]:
+    """Track in-memory clips of one frame size, length and retina grid through one compiled scan
+    (:func:`jwnn.track.engine.scan_clips`: by default each clip its own scan, ``threads`` at once, each
+    result bit for bit the clip tracked alone; ``lanes=L``: the scan vmapped over chunks of ``L``
+    clips). The batch's stepping time is shared equally by its clips (``step_seconds``)."""
     config = config or TrackerConfig()
     clips = list(clips)
     if not clips:
@@ -133,7 +135,8 @@ def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_i
     if len(shapes) != 1:
         raise ValueError(f"track_batch takes clips of one frame size and length; got {sorted(shapes)}")
     want = outputs_for(keep_images, outputs)
-    r = engine.scan_clips(config, np.stack([c.frames for c in clips]), np.stack([c.first_box for c in clips]), want)
+    r = engine.scan_clips(config, np.stack([c.frames for c in clips]), np.stack([c.first_box for c in clips]), want,
+                          lanes=lanes, threads=threads)
     B, T = len(clips), r.timing.frames
     share = r.timing.step_seconds / max(B * (T - 1), 1)
     dec = r.timing.decode_seconds / max(B * (T - 1), 1)
