@@ -136,7 +136,10 @@ _PACK_CHUNK = 24  # window positions packed per f32 dot: sums of distinct powers
 
 
 def _take(flat, idx):
-    """``flat[idx]`` for a 1-D array and in-range int32 indices of any shape (one XLA gather)."""
+    """``flat[idx]`` for a 1-D array and in-range indices of any shape (one XLA gather).
+
+    Constant indices are best passed as uint32: XLA's CPU gather clamps every index into range,
+    and an unsigned index needs no clamp at 0 (measured: 6 % off the 441-position map)."""
     dn = jax.lax.GatherDimensionNumbers(offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,))
     return jax.lax.gather(flat, idx[..., None], dn, (1,), mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
 
@@ -217,7 +220,7 @@ def bit_table(counters, threshold=0):
     m, h, j = np.meshgrid(np.arange(batch), np.arange(words_per), np.arange(num), indexing="ij")
     perm[:, :, :num] = (m * num + j) * words_per + h
     flat = jnp.concatenate([table.reshape(-1), jnp.zeros((1,), jnp.uint32)])
-    return _take(flat, jnp.asarray(perm.reshape(batch, words_per, groups, LANES))).reshape(
+    return _take(flat, jnp.asarray(perm.reshape(batch, words_per, groups, LANES).astype(np.uint32))).reshape(
         (*lead, words_per, groups, LANES))
 
 
@@ -272,7 +275,7 @@ def _counts(counters, regions, window: Window, places: tuple, threshold):
     fast = n <= BITSET_MAX_N
     base = _lane_words(window) if fast else np.asarray(window.words)  # [n, G, dy, LANES] | [n, N, dy]
     item = (np.arange(br * r, dtype=np.int32) * length).reshape((br, r) + (1,) * base.ndim)
-    words = _take(packed.reshape(-1), jnp.asarray(base + item))  # [Br, R, n, ...] (constant indices)
+    words = _take(packed.reshape(-1), jnp.asarray((base + item).astype(np.uint32)))  # [Br, R, n, ...] (constant)
     if fast:
         return _bitset_counts(bit_table(counters, threshold), words, places)
     return _gather_counts(counters, words, places, threshold)
