@@ -78,6 +78,19 @@ def test_sample_region_matches_numpy():
     assert np.array_equal(np.asarray(inside), ins)
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), s=st.integers(1, 3), py=st.floats(-20, 40), px=st.floats(-20, 50),
+       cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
+def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py, px, cy, cx):
+    """The integer sum over a cell's s x s reads (uint8 frames) equals the float32 mean of the same reads."""
+    frame = np.random.default_rng(seed).integers(0, 256, size=(37, 45, 3)).astype(np.uint8)
+    args = (jnp.asarray([py, px], jnp.float32), jnp.asarray([cy, cx], jnp.float32), jnp.array([37.0, 45.0]), (9, 11), 2, s)
+    region, inside = sample_region(jnp.asarray(frame), *args)
+    ref, ref_in = sample_region(jnp.asarray(frame, jnp.float32), *args)  # the float path: mean of float reads
+    assert region.dtype == jnp.float32 and np.array_equal(np.asarray(region), np.asarray(ref))
+    assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 1000), policy=st.sampled_from(["forget", "accumulate", "reset", "frozen"]))
 def test_step_equals_numpy_reference_step(seed, policy):

@@ -148,8 +148,12 @@ def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
     iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0])
     ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1])
     rows = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
-    pix = jnp.take(rows, ix, axis=1, mode="clip").astype(jnp.float32)  # [hr*s, wr*s, 3]
-    region = pix.reshape(hr, s, wr, s, 3).mean(axis=(1, 3))
+    pix = jnp.take(rows, ix, axis=1, mode="clip").reshape(hr, s, wr, s, 3)  # [hr, s, wr, s, 3]
+    if jnp.issubdtype(pix.dtype, jnp.integer):  # the integer sum is exact, so this is the float mean bit
+        # for bit, and XLA's CPU float reduce here was 15 % of the paper step
+        region = pix.astype(jnp.int32).sum(axis=(1, 3)).astype(jnp.float32) / (s * s)
+    else:
+        region = pix.astype(jnp.float32).mean(axis=(1, 3))
     return region, in_y[:, None] & in_x[None, :]
 
 
