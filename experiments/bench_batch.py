@@ -46,6 +46,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "experiments"))
+
+from _timing import load_state  # noqa: E402
 
 
 def load(clips_dir: Path, n_clips: int, frames: int):
@@ -184,11 +187,12 @@ def main():
     from jwnn.track.engine import usable_cores
 
     config, clips, grid = setup(args)
+    before = load_state()
     lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
     runs, same = scan_runs(clips, config, grid, args.repeats, lanes, args.threads)
     best = {k: max(v) for k, v in runs.items()}
     scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
-            "load_before": os.getloadavg()[0], "usable_cores": usable_cores(),
+            **before, "usable_cores": usable_cores(),
             "scan_fps": {k: round(v, 1) for k, v in best.items()},
             # the batch against one clip alone: clip 0, and the same clips alone one after the other
             "scan_ratio": {k: round(v / best["one_clip"], 3) for k, v in best.items() if k != "one_clip"},
@@ -196,7 +200,7 @@ def main():
                                             if k not in ("one_clip", "alone_in_turn")},
             # repeat by repeat (the pairs ran next to each other): concurrent / alone in turn
             "concurrent_over_alone_per_repeat": [round(a / b, 3) for a, b in zip(runs["concurrent"], runs["alone_in_turn"])],
-            "load_after": os.getloadavg()[0],
+            "load_after": load_state()["load"],
             "scan_batch_equals_alone": same, "scan_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
     if args.no_lanes:
         print(json.dumps(scan))

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import median_ms
+from _timing import load_state, median_ms
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window
 
@@ -49,7 +49,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=200)
     args = ap.parse_args()
-    out = {"device": jax.devices()[0].platform, "cpu_count": os.cpu_count(), "machine": platform.machine(),
+    out = {"device": jax.devices()[0].platform, "cpu_count": os.cpu_count(), "machine": platform.machine(), **load_state(),
            "retina": list(RETINA), "radius": RADIUS, "positions": (2 * RADIUS + 1) ** 2}
     for n in (4, 8, 12):
         m, win, region, M = setup(n)
@@ -90,6 +90,7 @@ def main():
     out["single_fps"] = 1e3 / out["response_map_ms"]
     out["vmap32_fps"] = 32 * 1e3 / out["vmap32_ms"]
     out["vmap_ratio"] = out["vmap32_fps"] / out["single_fps"]
+    out["load_after"] = load_state()["load"]
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}))
 
 

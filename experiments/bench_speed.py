@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import median_ms
+from _timing import load_state, median_ms
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
 from jwnn.track import TrackerConfig, build, track
@@ -74,10 +74,12 @@ def main():
     box70 = np.array([clip.first_box[0], clip.first_box[1], 70.0, 70.0])  # the paper's 70 x 70 retina
     default = TrackerConfig()
     clip70 = Clip(clip.name, clip.frames, np.r_[box70[None], clip.boxes[1:]], clip.valid)
+    before = load_state()
     out = {"paper": bench(paper, clip70, box70, (70, 70), args.reps, args.repeats),
            "default": bench(default, clip, clip.first_box, default.retina_for(clip.first_box[2:]), args.reps,
                             args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
+    out.update(before, load_after=load_state()["load"])
     rnd = lambda d: {k: (rnd(v) if isinstance(v, dict) else round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
     print(json.dumps(rnd(out)))
 

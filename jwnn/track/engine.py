@@ -249,15 +249,15 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
 
     Scheduling. By default (``lanes=None``) each clip is its own scan, the one :func:`scan_clip`
     runs, and ``threads`` of them (default :func:`usable_cores`) run at once: one clip's scan keeps
-    about one core busy, and XLA runs executions from several threads concurrently (it releases the
-    GIL while one runs), so on a 2-core CPU two clips take about the time of one; each clip's
-    outputs are those of the clip alone, bit for bit; ``timing.step_seconds`` is the wall time of the
-    concurrent scans (the frames go to the device and the clips are initialised before). ``lanes=L`` instead ``vmap``-s the
-    scan over chunks of ``L`` clips, run one after the other (the last chunk is filled up with copies
-    of its first clip, whose results are dropped); each clip is tracked as alone on the same grid
-    (bit for bit with integer counts, the paper preset; the default's float scores may be summed in
-    another order under vmap). Measured on 2 cores, the vmapped chunks are slower than the clips one
-    after the other (bench_batch.py).
+    about one core busy (CPU time / wall time 0.99), and XLA runs executions from several threads
+    concurrently (the GIL is released while one runs), so a free second core tracks a second clip.
+    Each clip's outputs are those of the clip alone, bit for bit; ``timing.step_seconds`` is the wall
+    time of the concurrent scans (the frames go to the device and the clips are initialised
+    before). ``lanes=L`` instead ``vmap``-s the scan over chunks of ``L`` clips, run one after the
+    other (the last chunk is filled up with copies of its first clip, whose results are dropped);
+    each clip is tracked as alone on the same grid (bit for bit with integer counts, the paper
+    preset; the default's float scores may be summed in another order under vmap). On 2 cores the
+    vmapped chunks are slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
