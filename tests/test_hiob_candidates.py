@@ -2,7 +2,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from jwnn.baselines.hiob.candidates import pursue, score_boxes, summed_area_table
 from jwnn.baselines.hiob.roi import crop_resize, frame_to_grid, grid_to_frame, roi_square
@@ -38,6 +38,7 @@ _score = jax.jit(score_boxes)
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), integer=st.booleans())
+@example(seed=1571, integer=False)
 def test_sat_score_matches_loop(seed, integer):
     rng = np.random.default_rng(seed)
     mask = rng.uniform(-0.3, 1.3, (9, 9)).astype(np.float32)
@@ -50,7 +51,8 @@ def test_sat_score_matches_loop(seed, integer):
     boxes[0] = [20, 20, 2, 2]  # fully outside -> -1
     boxes = boxes.astype(np.float32).astype(np.float64)  # the reference sees the same float32 boxes
     got = np.asarray(_score(jnp.asarray(mask), jnp.asarray(boxes, jnp.float32)))
-    np.testing.assert_allclose(got, np_score(mask, boxes), atol=3e-4)  # float32 SAT differences (worst of 800 seeds: 9.4e-5)
+    # float32 SAT differences, divided by the box's area: small boxes amplify them (seed 1571: 3.2e-4 at 0.51)
+    np.testing.assert_allclose(got, np_score(mask, boxes), atol=3e-4, rtol=2e-3)
     assert got[0] == -1.0
 
 
