@@ -76,6 +76,20 @@ def test_drasiw_mask_on_every_path(clip, tmp_path):
     assert want["j_mean"] > 0.2  # the mask finds the dough (tiny retina, 24 frames)
 
 
+def test_a_box_only_clip_does_not_pay_for_the_mask(clip):
+    from jwnn.clips import Clip
+
+    bare = Clip("bare", clip.frames, clip.boxes, fps=clip.fps)
+    tracker = adapters.DrasiwAdapter(SMALL)
+    boxes_only = runner.track_clip(tracker, bare)
+    assert "mask" not in tracker.outputs and tracker.mask_cells is None and boxes_only.masks is None
+    with_masks = runner.track_clip(tracker, clip)  # the same adapter on a clip with masks: the mask is back
+    assert "mask" in tracker.outputs and with_masks.masks is not None
+    np.testing.assert_array_equal(boxes_only.boxes, with_masks.boxes)  # the mask never moves the box
+    fixed = adapters.DrasiwAdapter(SMALL, outputs=("mi_centre", "mask"))  # outputs given by hand are kept
+    assert runner.track_clip(fixed, bare).masks is not None
+
+
 def test_clip_without_masks_has_no_segmentation(clip, tmp_path):
     from jwnn.clips import Clip
 

@@ -179,8 +179,8 @@ class DrasiwAdapter:
     ``init`` builds (cached per config and retina grid), initialises and compiles the step
     (:meth:`Stepper.start`); ``update`` then never compiles. The step computes what the harness
     scores (``outputs``, default :data:`~jwnn.track.tracker.EVAL_OUTPUTS`: the box, the MI centre
-    and the object mask). ``last`` holds the last StepOutput (numpy), ``mi_centre`` its
-    mental-image centre (TE).
+    and the object mask; the harness leaves the mask out on a clip without masks, :meth:`want_masks`).
+    ``last`` holds the last StepOutput (numpy), ``mi_centre`` its mental-image centre (TE).
     """
 
     def __init__(self, config=None, name: str = "drasiw", outputs=None):
@@ -190,8 +190,17 @@ class DrasiwAdapter:
         self.config = config or TrackerConfig()
         self.name = name
         self.outputs = EVAL_OUTPUTS if outputs is None else outputs
+        self._default_outputs = outputs is None
         self._run = None
         self.last = None
+
+    def want_masks(self, on: bool) -> None:
+        """Whether the next clip's steps compute the object mask (the harness: only on clips with
+        masks, so a box-only clip does not pay for it); ``outputs`` given by hand are kept."""
+        from jwnn.track.tracker import EVAL_OUTPUTS
+
+        if self._default_outputs:
+            self.outputs = EVAL_OUTPUTS if on else EVAL_OUTPUTS - {"mask"}
 
     def init(self, frame, box) -> None:
         import jax
@@ -210,9 +219,10 @@ class DrasiwAdapter:
         return np.asarray(self.last.mi_centre, dtype=np.float64)
 
     @property
-    def mask_cells(self) -> np.ndarray:
-        """The object mask ``bool [h, w]`` in retina cells over the last box (:mod:`jwnn.track.mask`)."""
-        return np.asarray(self.last.mask, bool)
+    def mask_cells(self) -> np.ndarray | None:
+        """The object mask ``bool [h, w]`` over the last box (:func:`jwnn.track.tracker.mask_shape`
+        cells; :mod:`jwnn.track.mask`), None when the steps do not compute it."""
+        return None if self.last is None or self.last.mask is None else np.asarray(self.last.mask, bool)
 
     def update(self, frame) -> np.ndarray:
         import jax

@@ -215,6 +215,8 @@ def track_clip(tracker, clip: Clip, progress: bool = False) -> ClipRun:
     frame = clip.frame(0)
     dec[0] = now() - t0
     box = as_box(clip.first_box)
+    if callable(getattr(tracker, "want_masks", None)):  # a tracker that can skip its masks on a box-only clip
+        tracker.want_masks(clip.masks is not None)
     t0 = now()
     tracker.init(frame, box)
     init_s = now() - t0
