@@ -55,6 +55,7 @@ UPDATE_STRIDE = 2  # the object's histograms learn from every UPDATE_STRIDE-th c
 class SegModel(NamedTuple):
     obj: jax.Array  # [K] float32 colour density of the object (sums to 1)
     rest: jax.Array  # [K] float32 colour density of the surroundings (sums to 1)
+    # (with the RGB histogram, K = the HSV bins + the RGB bins, each histogram summing to 1 / 2)
 
 
 def grid_sample(frame, pos, size, frame_hw, cells: int, samples: int = SAMPLES):
@@ -89,7 +90,7 @@ def n_bins() -> int:
 
 @lru_cache(maxsize=4)
 def _hsv_table(bins: tuple, bits: int) -> np.ndarray:
-    """``[2**(3 bits)]`` int32: the HSV bin (:func:`jwnn.encode.gregor.hsv_bins`) of the centre of
+    """``[2**(3 bits)]`` int16: the HSV bin (:func:`jwnn.encode.gregor.hsv_bins`) of the centre of
     every quantised RGB colour, indexed ``(r << 2 bits) | (g << bits) | b``."""
     q = 2**bits
     c = (np.arange(q, dtype=np.float32) + 0.5) * (256.0 / q)
