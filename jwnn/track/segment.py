@@ -33,8 +33,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jwnn.encode.codes import quantize
 from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 from jwnn.track.mask import open_close
+from jwnn.track.sampling import sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
            "UPDATE_STRIDE", "SegModel", "grid_sample", "n_bins", "colour_bins", "densities", "init", "posterior",
@@ -63,24 +65,10 @@ def grid_sample(frame, pos, size, frame_hw, cells: int, samples: int = SAMPLES):
     ``([cells, cells, 3] float32 mean colour of each cell, [cells, cells] bool cell centre inside the frame)``.
 
     Cell ``(u, v)`` covers ``pos + (u, v) * size / cells`` to one cell further; its colour is the
-    mean of ``samples x samples`` nearest-pixel reads at the sub-cell centres (clamped to the frame).
+    mean of ``samples x samples`` nearest-pixel reads at the sub-cell centres (clamped to the frame):
+    :func:`jwnn.track.sampling.sample_region` without a margin.
     """
-    s = samples
-    sub = (jnp.arange(s, dtype=jnp.float32) + 0.5) / s
-    u = jnp.arange(cells, dtype=jnp.float32)
-    cell = size / cells
-
-    def axis(k):
-        coord = pos[k] + (u[:, None] + sub[None, :]) * cell[k]  # [cells, s]
-        idx = jnp.clip(jnp.floor(coord), 0, frame.shape[k] - 1).astype(jnp.int32).reshape(-1)
-        centre = pos[k] + (u + 0.5) * cell[k]
-        return idx, (centre >= 0) & (centre < frame_hw[k])
-
-    iy, in_y = axis(0)
-    ix, in_x = axis(1)
-    rows = frame.at[iy].get(mode="promise_in_bounds")  # [cells*s, W, 3] (the indices are clipped above)
-    pix = rows.at[:, ix].get(mode="promise_in_bounds").astype(jnp.float32)  # [cells*s, cells*s, 3]
-    return pix.reshape(cells, s, cells, s, 3).mean(axis=(1, 3)), in_y[:, None] & in_x[None, :]
+    return sample_region(frame, pos, size / cells, frame_hw, (cells, cells), 0, samples)
 
 
 def n_bins() -> int:
@@ -105,11 +93,11 @@ def colour_bins(region):
     as independent (naive Bayes). The HSV bin is that of the colour quantised to ``LUT_BITS`` bits a
     channel (its cell centre, :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is
     the colour quantised to ``RGB_LEVELS`` levels a channel."""
-    q = jnp.clip(jnp.floor(region * (2**LUT_BITS / 256.0)), 0, 2**LUT_BITS - 1).astype(jnp.int32)  # [..., 3]
+    q = quantize(region, 2**LUT_BITS, 0.0, 256.0)  # [..., 3]
     key = (q[..., 0] << (2 * LUT_BITS)) | (q[..., 1] << LUT_BITS) | q[..., 2]
     codes = [jnp.asarray(_hsv_table(tuple(BINS), LUT_BITS)).at[key].get(mode="promise_in_bounds").astype(jnp.int32)]
     if RGB_LEVELS:
-        r = jnp.clip(jnp.floor(region * (RGB_LEVELS / 256.0)), 0, RGB_LEVELS - 1).astype(jnp.int32)
+        r = quantize(region, RGB_LEVELS, 0.0, 256.0)
         codes.append(BINS[0] * BINS[1] * BINS[2] + (r[..., 0] * RGB_LEVELS + r[..., 1]) * RGB_LEVELS + r[..., 2])
     return jnp.stack(codes, -1)
 

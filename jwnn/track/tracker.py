@@ -43,6 +43,7 @@ from jwnn import mental, ram
 from jwnn.track import memory
 from jwnn.track import segment
 from jwnn.track.mask import cell_mask_of
+from jwnn.track.sampling import sample_region
 from jwnn.encode.base import Geometry
 from jwnn.interface import as_box, check_box_in_frame, check_frame
 from jwnn.mapping import make_mapping, make_window
@@ -134,36 +135,6 @@ class DRASiWTracker(NamedTuple):
     jittable: bool  # False when the filter runs on the host (GrabCut, via pure_callback)
     outputs: frozenset = ALL_OUTPUTS  # the optional StepOutput fields its step computes
     batch_step: Callable | None = None  # batch_step(states, frames): ``step`` over a leading clip axis
-
-
-def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
-    """Resample the search region around ``pos`` to cells: ``[Hr, Wr, 3]`` float32 and ``[Hr, Wr]`` inside-mask.
-
-    Cell ``(u, v)`` covers frame pixels ``pos + ((u, v) - margin) * cell`` to one cell further; its
-    value is the mean of ``samples x samples`` nearest-pixel reads. Cells whose centre is outside
-    the real frame are marked outside (their bits are forced to 0: padding).
-    """
-    hr, wr = region_cells
-    s = samples
-    sub = (jnp.arange(s, dtype=jnp.float32) + 0.5) / s  # [s]
-
-    def axis(n, start, c, limit, size):
-        u = jnp.arange(n, dtype=jnp.float32)
-        coord = start + ((u[:, None] - margin) + sub[None, :]) * c  # [n, s]
-        idx = jnp.clip(jnp.floor(coord), 0, size - 1).astype(jnp.int32).reshape(-1)
-        centre = start + (u - margin + 0.5) * c  # [n]
-        return idx, (centre >= 0) & (centre < limit)
-
-    iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0])
-    ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1])
-    rows = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
-    pix = jnp.take(rows, ix, axis=1, mode="clip").reshape(hr, s, wr, s, 3)  # [hr, s, wr, s, 3]
-    if jnp.issubdtype(pix.dtype, jnp.integer):  # the integer sum is exact, so this is the float mean bit
-        # for bit, and XLA's CPU float reduce here was 15 % of the paper step
-        region = pix.astype(jnp.int32).sum(axis=(1, 3)).astype(jnp.float32) / (s * s)
-    else:
-        region = pix.astype(jnp.float32).mean(axis=(1, 3))
-    return region, in_y[:, None] & in_x[None, :]
 
 
 def _confidence(counts):
