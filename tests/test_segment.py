@@ -54,6 +54,33 @@ def test_colour_bins_equal_colorsys_and_the_rgb_cube(rgb):
 
 
 @settings(max_examples=40, deadline=None)
+@given(arrays(np.uint8, (40, 4, 3)), st.sampled_from([1, 4]))
+def test_integer_colours_give_the_float_means_bins(pix, reads):
+    """The integer path (the sums of ``reads`` uint8 reads, shifted) equals the bins of the float mean."""
+    sums = pix[:, :reads].astype(np.int32).sum(1)
+    want = np.asarray(SG.colour_bins(jnp.asarray(sums / reads, jnp.float32)))
+    got = SG.colour_bins(jnp.asarray(sums if reads > 1 else pix[:, 0]), reads)
+    assert np.array_equal(np.asarray(got), want)
+
+
+def test_integer_colours_need_powers_of_two():
+    with pytest.raises(ValueError, match="power-of-two"):
+        SG.colour_bins(jnp.zeros((2, 3), jnp.int32), 3)
+
+
+_open_close = jax.jit(MK.open_close)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from([(3, 31), (5, 32), (4, 33), (7, 64), (6, 70), (128, 128)]), st.integers(0, 2**31 - 1),
+       st.floats(0.05, 0.95))
+def test_open_close_packs_words_like_the_reference(shape, seed, p):
+    """The packed 3x3 opening and closing across word edges (a mask wider than 32 cells)."""
+    m = np.random.default_rng(seed).random(shape) < p
+    assert np.array_equal(np.asarray(_open_close(jnp.asarray(m))), ref.ref_open_close(m))
+
+
+@settings(max_examples=40, deadline=None)
 @given(arrays(np.int32, (5, 6, 2), elements=st.integers(0, K - 1)), arrays(bool, (5, 6)))
 def test_densities_equal_the_reference(idx, weight):
     got = np.asarray(SG.densities(jnp.asarray(idx), jnp.asarray(weight), K))

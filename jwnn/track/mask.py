@@ -54,18 +54,42 @@ def majority3x3(m) -> jax.Array:
     return _neighbours(jnp.asarray(m, bool), False).sum(axis=0) >= 5
 
 
+def _packed_window(w, k: int, op, fill: bool):
+    """The ``k x k`` (odd ``k``) erosion (``op`` and, ``fill`` True) or dilation (or, False) of a mask
+    packed in words ``uint32 [h, q]`` (bit ``j`` of word ``i`` is column ``32 i + j``): the rows'
+    neighbours are shifts with the carry from the next word, the columns' plain row slices."""
+    f = jnp.uint32(0xFFFFFFFF if fill else 0)
+    r, h = k // 2, w.shape[0]
+    pw = jnp.pad(w, ((0, 0), (1, 1)), constant_values=f)
+    prev, cur, nxt = pw[:, :-2], pw[:, 1:-1], pw[:, 2:]
+    out = cur
+    for s in range(1, r + 1):
+        out = op(op(out, (cur << s) | (prev >> (32 - s))), (cur >> s) | (nxt << (32 - s)))  # columns -s, +s
+    p = jnp.pad(out, ((r, r), (0, 0)), constant_values=f)
+    out = p[r : r + h]
+    for s in range(1, r + 1):
+        out = op(op(out, p[r - s : r - s + h]), p[r + s : r + s + h])
+    return out
+
+
 def open_close(m) -> jax.Array:
     """3x3 opening (drops specks) then closing (fills pin holes); the retina border neither erodes
-    nor dilates."""
-    def window(op, outside):  # the 3x3 square is separable: rows, then columns (3.5x the 9-shift stack)
-        def f(a):
-            p = jnp.pad(a, 1, constant_values=outside)
-            r = op(op(p[:, :-2], p[:, 1:-1]), p[:, 2:])
-            return op(op(r[:-2], r[1:-1]), r[2:])
-        return f
+    nor dilates.
 
-    erode, dilate = window(jnp.logical_and, True), window(jnp.logical_or, False)
-    return erode(dilate(dilate(erode(jnp.asarray(m, bool)))))
+    The two dilations in the middle are one 5x5 dilation, and the mask is packed 32 cells to a
+    word, so the four 3x3 steps are three word-wide ones (1.5x the separable bool version on
+    XLA's CPU backend, whose element loops cost the same for a bit as for a float)."""
+    m = jnp.asarray(m, bool)
+    h, w = m.shape
+    q = -(-w // 32)
+    bit = jnp.arange(32, dtype=jnp.uint32)
+    words = (jnp.pad(m, ((0, 0), (0, 32 * q - w))).reshape(h, q, 32).astype(jnp.uint32) << bit).sum(-1, dtype=jnp.uint32)
+    valid = (jnp.arange(32 * q).reshape(q, 32) < w).astype(jnp.uint32) << bit
+    valid = valid.sum(-1, dtype=jnp.uint32)  # [q] the bits that are cells (the rest: outside)
+    erode = lambda x: _packed_window(x | ~valid, 3, jnp.bitwise_and, True)  # outside is on for an erosion
+    dilate5 = lambda x: _packed_window(x & valid, 5, jnp.bitwise_or, False)  # and off for a dilation
+    out = erode(dilate5(erode(words)))
+    return ((out[..., None] >> bit) & 1).astype(bool).reshape(h, 32 * q)[:, :w]
 
 
 def cell_mask(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> jax.Array:

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["sample_region"]
+__all__ = ["sample_pixels", "sample_region"]
 
 
-def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
-    """Resample the search region around ``pos`` to cells: ``[Hr, Wr, 3]`` float32 and ``[Hr, Wr]`` inside-mask.
-
-    Cell ``(u, v)`` covers frame pixels ``pos + ((u, v) - margin) * cell`` to one cell further; its
-    value is the mean of ``samples x samples`` nearest-pixel reads. Cells whose centre is outside
-    the real frame are marked outside (their bits are forced to 0: padding).
-    """
+def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples):
+    """The nearest-pixel reads of :func:`sample_region`, in the frame's dtype: ``[Hr * s, Wr * s, 3]``
+    (``s = samples`` reads per cell side, at the sub-cell centres, clamped to the frame) and the
+    ``[Hr, Wr]`` inside-mask of the cells."""
     hr, wr = region_cells
     s = samples
     sub = (jnp.arange(s, dtype=jnp.float32) + 0.5) / s  # [s]
@@ -28,10 +25,23 @@ def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
     iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0])
     ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1])
     rows = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
-    pix = jnp.take(rows, ix, axis=1, mode="clip").reshape(hr, s, wr, s, 3)  # [hr, s, wr, s, 3]
+    return jnp.take(rows, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
+
+
+def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
+    """Resample the search region around ``pos`` to cells: ``[Hr, Wr, 3]`` float32 and ``[Hr, Wr]`` inside-mask.
+
+    Cell ``(u, v)`` covers frame pixels ``pos + ((u, v) - margin) * cell`` to one cell further; its
+    value is the mean of ``samples x samples`` nearest-pixel reads (:func:`sample_pixels`). Cells
+    whose centre is outside the real frame are marked outside (their bits are forced to 0: padding).
+    """
+    hr, wr = region_cells
+    s = samples
+    pix, inside = sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples)
+    pix = pix.reshape(hr, s, wr, s, 3)
     if jnp.issubdtype(pix.dtype, jnp.integer):  # the integer sum is exact, so this is the float mean bit
         # for bit, and XLA's CPU float reduce here was 15 % of the paper step
         region = pix.astype(jnp.int32).sum(axis=(1, 3)).astype(jnp.float32) / (s * s)
     else:
         region = pix.astype(jnp.float32).mean(axis=(1, 3))
-    return region, in_y[:, None] & in_x[None, :]
+    return region, inside

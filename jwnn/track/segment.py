@@ -36,7 +36,7 @@ import numpy as np
 from jwnn.encode.codes import quantize
 from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 from jwnn.track.mask import open_close
-from jwnn.track.sampling import sample_region
+from jwnn.track.sampling import sample_pixels, sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
            "UPDATE_STRIDE", "SegModel", "grid_sample", "n_bins", "colour_bins", "densities", "init", "posterior",
@@ -87,17 +87,29 @@ def _hsv_table(bins: tuple, bits: int) -> np.ndarray:
         return np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), bins), np.int16)
 
 
-def colour_bins(region):
-    """``[..., 3]`` RGB in 0..255 -> ``[..., C]`` int32: each cell's joint HSV bin and, after the HSV
-    bins, its joint RGB bin (C = 2; C = 1 with ``RGB_LEVELS = 0``): two histograms of one cell, read
-    as independent (naive Bayes). The HSV bin is that of the colour quantised to ``LUT_BITS`` bits a
-    channel (its cell centre, :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is
-    the colour quantised to ``RGB_LEVELS`` levels a channel."""
-    q = quantize(region, 2**LUT_BITS, 0.0, 256.0)  # [..., 3]
+def _levels(region, levels: int, reads: int = 1):
+    """``region`` in 0..255 quantised to ``levels`` levels a channel (int32). Integer ``region`` holds
+    the sums of ``reads`` pixels (a power of two, as ``levels``): then it is a shift, exactly
+    :func:`jwnn.encode.codes.quantize` of the mean (the mean and the scaling are exact in float)."""
+    if jnp.issubdtype(region.dtype, jnp.integer):
+        if levels & (levels - 1) or reads & (reads - 1):
+            raise ValueError(f"integer colours need power-of-two levels and reads; got {levels}, {reads}")
+        return region.astype(jnp.int32) >> (8 - levels.bit_length() + reads.bit_length())
+    return quantize(region, levels, 0.0, 256.0)
+
+
+def colour_bins(region, reads: int = 1):
+    """``[..., 3]`` RGB in 0..255 (float, or integer: the sums of ``reads`` pixels) -> ``[..., C]`` int32: each
+    cell's joint HSV bin and, after the HSV bins, its joint RGB bin (C = 2; C = 1 with
+    ``RGB_LEVELS = 0``): two histograms of one cell, read as independent (naive Bayes). The HSV bin is
+    that of the colour quantised to ``LUT_BITS`` bits a channel (its cell centre,
+    :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is the colour quantised to
+    ``RGB_LEVELS`` levels a channel."""
+    q = _levels(region, 2**LUT_BITS, reads)  # [..., 3]
     key = (q[..., 0] << (2 * LUT_BITS)) | (q[..., 1] << LUT_BITS) | q[..., 2]
     codes = [jnp.asarray(_hsv_table(tuple(BINS), LUT_BITS)).at[key].get(mode="promise_in_bounds").astype(jnp.int32)]
     if RGB_LEVELS:
-        r = quantize(region, RGB_LEVELS, 0.0, 256.0)
+        r = _levels(region, RGB_LEVELS, reads)
         codes.append(BINS[0] * BINS[1] * BINS[2] + (r[..., 0] * RGB_LEVELS + r[..., 1]) * RGB_LEVELS + r[..., 2])
     return jnp.stack(codes, -1)
 
@@ -110,23 +122,37 @@ def densities(idx, weight, k: int):
     return counts / jnp.maximum(counts.sum(), 1.0)
 
 
+def _grid_bins(frame, pos, size, frame_hw, cells: int, samples: int):
+    """The bins ``[cells, cells, C]`` of :func:`grid_sample` and its inside-mask. On a uint8 frame
+    with ``samples**2`` a power of two, the bins come from the integer sums of each cell's reads:
+    the same bins as from the float means, and XLA's CPU float conversions and reduces were a third
+    of the mask's time."""
+    if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
+        pix, inside = sample_pixels(frame, pos, size / cells, frame_hw, (cells, cells), 0, samples)
+        if samples > 1:
+            pix = pix.reshape(cells, samples, cells, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
+        return colour_bins(pix, samples * samples), inside
+    region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples)
+    return colour_bins(region), inside
+
+
 def _ring(frame, pos, size, frame_hw, cells: int):
     """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(cells, RING_CELLS)``) and
     which of its cells are surroundings ``[c, c]`` (inside the frame, outside the box)."""
     grown = size * RING
     cells = min(cells, RING_CELLS)
-    region, inside = grid_sample(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
+    idx, inside = _grid_bins(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
     u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
     out_y, out_x = (u < 0) | (u >= 1), (u < 0) | (u >= 1)
-    return colour_bins(region), inside & (out_y[:, None] | out_x[None, :])
+    return idx, inside & (out_y[:, None] | out_x[None, :])
 
 
 def init(frame, pos, size, frame_hw, cells: int) -> SegModel:
     """The model of the first frame: the box's colours (object) against its ring's (surroundings)."""
     k = n_bins()
-    region, inside = grid_sample(frame, pos, size, frame_hw, cells, SAMPLES)
+    idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
     ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
-    return SegModel(densities(colour_bins(region), inside, k), densities(ring_idx, ring_on, k))
+    return SegModel(densities(idx, inside, k), densities(ring_idx, ring_on, k))
 
 
 def posterior(model: SegModel, idx):
@@ -140,10 +166,11 @@ def posterior(model: SegModel, idx):
 def segment(model: SegModel, frame, pos, size, frame_hw, cells: int, threshold: float):
     """``(mask [cells, cells] bool over the box, bins [cells, cells, C], inside [cells, cells])``: the
     cells whose posterior is above ``threshold``, opened then closed (3 x 3)."""
-    region, inside = grid_sample(frame, pos, size, frame_hw, cells, SAMPLES)
-    idx = colour_bins(region)
-    mask = open_close((posterior(model, idx) > threshold) & inside)
-    return mask, idx, inside
+    idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
+    take = lambda d: d.at[idx].get(mode="promise_in_bounds").prod(-1)
+    po, pr = take(model.obj), take(model.rest)
+    on = po * (1 - threshold) > pr * threshold  # posterior(model, idx) > threshold, without the division
+    return open_close(on & inside), idx, inside
 
 
 def update(model: SegModel, frame, pos, size, frame_hw, cells: int, mask, idx, inside, learn) -> SegModel:
@@ -153,10 +180,15 @@ def update(model: SegModel, frame, pos, size, frame_hw, cells: int, mask, idx, i
     k = model.obj.shape[0]
     enough = mask.sum() >= MIN_SHARE * cells * cells
     st = UPDATE_STRIDE
-    obj = densities(idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st], k)
+    obj_idx, obj_on = idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st]
     ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
-    rest = densities(ring_idx, ring_on, k)
+    # the two histograms of :func:`densities` in one scatter (rows: object, surroundings)
+    flat = lambda i, on, row: (i.reshape(-1) + row * k, jnp.broadcast_to(on[..., None], i.shape).reshape(-1))
+    (oi, ow), (ri, rw) = flat(obj_idx, obj_on, 0), flat(ring_idx, ring_on, 1)
+    counts = jnp.zeros(2 * k, jnp.float32).at[jnp.concatenate([oi, ri])].add(
+        jnp.concatenate([ow, rw]).astype(jnp.float32), mode="promise_in_bounds").reshape(2, k)
+    total = counts.sum(1, keepdims=True)
+    old = jnp.stack([model.obj, model.rest])
     rate = jnp.where(learn, RATE, 0.0)
-    has_obj, has_rest = obj.sum() > 0, rest.sum() > 0  # nothing seen (a box off the frame): keep the old
-    return SegModel(jnp.where(has_obj, (1 - rate) * model.obj + rate * obj, model.obj),
-                    jnp.where(has_rest, (1 - rate) * model.rest + rate * rest, model.rest))
+    new = jnp.where(total > 0, (1 - rate) * old + rate * counts / jnp.maximum(total, 1.0), old)  # nothing seen
+    return SegModel(new[0], new[1])  # (a box off the frame): the old densities
