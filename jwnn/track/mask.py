@@ -27,7 +27,7 @@ import numpy as np
 
 from jwnn.metrics import box_pixel_range
 
-__all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "open_close",
+__all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "pack_bits", "unpack_bits", "open_close_words", "open_close",
            "cell_mask", "cell_mask_of", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks",
            "REFINES", "grabcut_refine", "RefinedMasks", "refine_masks"]
 
@@ -72,24 +72,41 @@ def _packed_window(w, k: int, op, fill: bool):
     return out
 
 
+def pack_bits(m) -> jax.Array:
+    """``bool [h, w]`` -> ``uint32 [h, ceil(w / 32)]``: bit ``j`` of word ``i`` is column ``32 i + j``
+    (the columns past ``w`` are 0)."""
+    m = jnp.asarray(m, bool)
+    h, w = m.shape
+    q = -(-w // 32)
+    bits = jnp.pad(m, ((0, 0), (0, 32 * q - w))).reshape(h, q, 32).astype(jnp.uint32)
+    return (bits << jnp.arange(32, dtype=jnp.uint32)).sum(-1, dtype=jnp.uint32)
+
+
+def unpack_bits(words, w: int) -> jax.Array:
+    """The inverse of :func:`pack_bits`: ``uint32 [h, q]`` -> ``bool [h, w]``."""
+    h, q = words.shape
+    return ((words[..., None] >> jnp.arange(32, dtype=jnp.uint32)) & 1).astype(bool).reshape(h, 32 * q)[:, :w]
+
+
+def open_close_words(words, w: int) -> jax.Array:
+    """:func:`open_close` of a mask of width ``w`` packed by :func:`pack_bits`, packed."""
+    q = words.shape[1]
+    valid = pack_bits(jnp.ones((1, w), bool))[0]  # [q] the bits that are cells (the rest: outside)
+    erode = lambda x: _packed_window(x | ~valid, 3, jnp.bitwise_and, True)  # outside is on for an erosion
+    dilate5 = lambda x: _packed_window(x & valid, 5, jnp.bitwise_or, False)  # and off for a dilation
+    return erode(dilate5(erode(words))) & valid
+
+
 def open_close(m) -> jax.Array:
     """3x3 opening (drops specks) then closing (fills pin holes); the retina border neither erodes
     nor dilates.
 
     The two dilations in the middle are one 5x5 dilation, and the mask is packed 32 cells to a
-    word, so the four 3x3 steps are three word-wide ones (1.5x the separable bool version on
-    XLA's CPU backend, whose element loops cost the same for a bit as for a float)."""
+    word (:func:`open_close_words`), so the four 3x3 steps are three word-wide ones (1.5x the
+    separable bool version on XLA's CPU backend, whose element loops cost the same for a bit as for
+    a float)."""
     m = jnp.asarray(m, bool)
-    h, w = m.shape
-    q = -(-w // 32)
-    bit = jnp.arange(32, dtype=jnp.uint32)
-    words = (jnp.pad(m, ((0, 0), (0, 32 * q - w))).reshape(h, q, 32).astype(jnp.uint32) << bit).sum(-1, dtype=jnp.uint32)
-    valid = (jnp.arange(32 * q).reshape(q, 32) < w).astype(jnp.uint32) << bit
-    valid = valid.sum(-1, dtype=jnp.uint32)  # [q] the bits that are cells (the rest: outside)
-    erode = lambda x: _packed_window(x | ~valid, 3, jnp.bitwise_and, True)  # outside is on for an erosion
-    dilate5 = lambda x: _packed_window(x & valid, 5, jnp.bitwise_or, False)  # and off for a dilation
-    out = erode(dilate5(erode(words)))
-    return ((out[..., None] >> bit) & 1).astype(bool).reshape(h, 32 * q)[:, :w]
+    return unpack_bits(open_close_words(pack_bits(m), m.shape[1]), m.shape[1])
 
 
 def cell_mask(retina, mental, threshold: float = DEFAULT_THRESHOLD, clean: str = "majority") -> jax.Array:
