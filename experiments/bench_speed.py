@@ -1,6 +1,7 @@
 """Speed of the whole DRASiW tracker, the ``paper`` preset and the default: one compiled step, and
 ``track`` on the built-in clip decoded into memory (and the step with only the outputs the harness
-scores, ``eval_step_ms``: box, MI centre, mask), through the host loop (a step call a frame) and
+scores, ``eval_step_ms``: box, MI centre, mask; and the object mask's share of the default's time,
+``default_mask``, :func:`_timing.mask_cost`), through the host loop (a step call a frame) and
 through the scan path (the clip as one ``lax.scan``), ``--repeats`` times interleaved, the best of each
 (fps by the one rule of :mod:`jwnn.timing`: frames stepped after the first / seconds stepping them,
 compile and decode apart; both paths give the same boxes, checked here). Prints one JSON line. The
@@ -25,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import load_state, median_ms
+from _timing import load_state, mask_cost, median_ms
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
 from jwnn.track import TrackerConfig, build, track
@@ -79,6 +80,7 @@ def main():
            "default": bench(default, clip, clip.first_box, default.retina_for(clip.first_box[2:]), args.reps,
                             args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
+    out["default_mask"] = mask_cost(default, clip)  # the object mask's share of the default's time
     out.update(before, load_after=load_state()["load"])
     rnd = lambda d: {k: (rnd(v) if isinstance(v, dict) else round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
     print(json.dumps(rnd(out)))

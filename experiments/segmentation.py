@@ -25,15 +25,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from jwnn import metrics
+sys.path.insert(0, os.path.dirname(__file__))
+
+from _timing import mask_cost  # noqa: E402
+from jwnn import metrics  # noqa: E402
 from jwnn.clips import list_clips, load_clip, make_dough_clip
-from jwnn.track import TrackerConfig, start, track
+from jwnn.track import TrackerConfig, track
 from jwnn.track import mask as track_mask
 
 DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
@@ -61,36 +66,16 @@ def variants(thresholds):
     return out
 
 
-def time_mask(res, clip, config: TrackerConfig, reps: int = 100, rounds: int = 5) -> dict:
-    """Seconds per frame of the compiled step with the mask (``outputs=("mi_centre", "mask")``, what
-    the harness asks for) and without it (``("mi_centre",)``) on the same state and frame, median over
-    interleaved rounds: the mask's cost is the difference. Plus the host upsampling to frame pixels
-    (needed only to write or score pixel masks)."""
-    frame = jax.device_put(clip.frame(1))
-    calls = {}
-    for name, outputs in (("with", ("mi_centre", "mask")), ("without", ("mi_centre",))):
-        trk, state = start(config, clip.frame(0), clip.first_box, outputs=outputs)
-        jax.block_until_ready(trk.step(state, frame))
-        calls[name] = (trk.step, state)
-
-    def per_call(fn, state):
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            jax.block_until_ready(fn(state, frame))
-        return (time.perf_counter() - t0) / reps
-
-    times = {name: [] for name in calls}
-    for _ in range(rounds):
-        for name, (fn, state) in calls.items():
-            times[name].append(per_call(fn, state))
-    with_s, without_s = float(np.median(times["with"])), float(np.median(times["without"]))
+def time_mask(res, clip, config: TrackerConfig, reps: int = 100) -> dict:
+    """The mask's cost against the step (:func:`_timing.mask_cost`: one compiled step repeated, and
+    the whole clip through the scan path), plus the host upsampling to frame pixels (needed only to
+    write or score pixel masks)."""
+    out = mask_cost(config, clip, reps)
     o = res.outputs
     t0 = time.perf_counter()
     for _ in range(reps):
         track_mask.upsample(o.mask[1], o.box[1], clip.frame_shape)
-    up_s = (time.perf_counter() - t0) / reps
-    return {"clip": clip.name, "step_s": with_s, "step_without_mask_s": without_s,
-            "mask_part_s": with_s - without_s, "mask_share": (with_s - without_s) / with_s, "upsample_s": up_s}
+    return {**out, "upsample_s": (time.perf_counter() - t0) / reps}
 
 
 STEP_MASK = "drasiw step mask (StepOutput.mask)"
@@ -160,10 +145,11 @@ def markdown(out: dict, title: str) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |")
     t = out["timing"]
     if t:
-        lines += ["", f"mask cost ({t['clip']}): step with the mask {t['step_s'] * 1e3:.3f} ms, without it "
-                  f"{t['step_without_mask_s'] * 1e3:.3f} ms: the mask costs {t['mask_part_s'] * 1e3:.3f} ms "
-                  f"({100 * t['mask_share']:.1f} % of the step); host upsampling to frame pixels "
-                  f"{t['upsample_s'] * 1e6:.0f} us per frame"]
+        ms = lambda k: f"{t[k + '_s'] * 1e3:.3f} ms with the mask, {t[k + '_without_mask_s'] * 1e3:.3f} ms without"
+        lines += ["", f"mask cost ({t['clip']}, medians of interleaved rounds): the whole clip through the scan path "
+                  f"{ms('scan')} a frame: the mask costs {100 * t['scan_mask_share']:.1f} % of the fps; one step "
+                  f"repeated on frame 1 {ms('step')}: {100 * t['step_mask_share']:.1f} %; host upsampling to frame "
+                  f"pixels {t['upsample_s'] * 1e6:.0f} us per frame"]
     if out.get("refine_s_per_frame"):
         lines += ["", f"{out['refine']} refinement on the host: {out['refine_s_per_frame'] * 1e3:.1f} ms per frame "
                   "(mean over clips)"]

@@ -421,14 +421,15 @@ def ref_masked_frequencies(addr, cells, locations: int) -> np.ndarray:
     return ref_frequencies(kept, locations) if len(kept) else np.zeros((addr.shape[0], locations))
 
 
-def ref_grid_sample(frame, pos, size, frame_hw, cells: int, samples: int):
-    """Loop reference of jwnn.track.segment.grid_sample."""
+def ref_grid_sample(frame, pos, size, frame_hw, cells, samples: int):
+    """Loop reference of jwnn.track.segment.grid_sample (``cells``: an int, a square grid, or rows and columns)."""
     H, W = frame.shape[:2]
-    out = np.zeros((cells, cells, 3), np.float64)
-    inside = np.zeros((cells, cells), bool)
-    ch, cw = size[0] / cells, size[1] / cells
-    for u in range(cells):
-        for v in range(cells):
+    gh, gw = (cells, cells) if isinstance(cells, int) else cells
+    out = np.zeros((gh, gw, 3), np.float64)
+    inside = np.zeros((gh, gw), bool)
+    ch, cw = size[0] / gh, size[1] / gw
+    for u in range(gh):
+        for v in range(gw):
             acc = np.zeros(3)
             for a in range(samples):
                 for b in range(samples):

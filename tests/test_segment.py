@@ -186,6 +186,21 @@ def test_mask_cells_zero_and_the_paper_give_retina_cell_masks(dough):
     np.testing.assert_array_equal(boxes.boxes, track(short, progress=False, outputs=("mask",)).boxes)
 
 
+def test_a_rectangular_grid_segments_like_the_reference():
+    """A wide box's grid (rows != columns) through segment and grid_sample."""
+    rng = np.random.default_rng(3)
+    frame = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    pos, size, hw = jnp.array([6.0, 8.0]), jnp.array([10.0, 24.0]), jnp.array([30.0, 40.0])
+    model = _model(rng)
+    mask, idx, inside = SG.segment(model, jnp.asarray(frame), pos, size, hw, (5, 12), 0.6)
+    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), (5, 12), SG.SAMPLES)
+    want_idx = np.asarray(SG.colour_bins(jnp.asarray(region, jnp.float32)))
+    assert mask.shape == (5, 12) and SG.grid_of((5, 12)) == (5, 12) and SG.grid_of(6) == (6, 6)
+    assert np.array_equal(np.asarray(idx), want_idx)
+    want = ref.ref_segment(np.asarray(model.obj, np.float64), np.asarray(model.rest, np.float64), want_idx, want_in, 0.6)
+    assert np.array_equal(np.asarray(mask), want)
+
+
 @pytest.mark.parametrize("bad", [-1, 513, 2.5, True])
 def test_mask_cells_errors(bad):
     with pytest.raises(ValueError, match="mask_cells"):

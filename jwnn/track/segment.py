@@ -39,8 +39,8 @@ from jwnn.track.mask import open_close
 from jwnn.track.sampling import sample_pixels, sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
-           "UPDATE_STRIDE", "SegModel", "grid_sample", "n_bins", "colour_bins", "densities", "init", "posterior",
-           "segment", "update"]
+           "UPDATE_STRIDE", "SegModel", "grid_of", "grid_sample", "n_bins", "colour_key", "bins_of_key", "colour_bins",
+           "densities", "init", "posterior", "segment", "update"]
 
 BINS = (32, 8, 8)  # joint HSV bins (hue, saturation, value) of the segmenter's colour model
 RGB_LEVELS = 16  # and joint RGB bins, this many levels a channel (0: the HSV histogram alone)
@@ -60,15 +60,25 @@ class SegModel(NamedTuple):
     # (with the RGB histogram, K = the HSV bins + the RGB bins, each histogram summing to 1 / 2)
 
 
-def grid_sample(frame, pos, size, frame_hw, cells: int, samples: int = SAMPLES):
-    """The frame over the box ``pos (y, x), size (h, w)`` on a ``cells x cells`` grid:
-    ``([cells, cells, 3] float32 mean colour of each cell, [cells, cells] bool cell centre inside the frame)``.
+def grid_of(cells) -> tuple[int, int]:
+    """A grid ``(rows, columns)`` from ``cells``: an int (a square grid) or a pair."""
+    if isinstance(cells, (int, np.integer)):
+        return int(cells), int(cells)
+    gh, gw = cells
+    return int(gh), int(gw)
 
-    Cell ``(u, v)`` covers ``pos + (u, v) * size / cells`` to one cell further; its colour is the
+
+def grid_sample(frame, pos, size, frame_hw, cells, samples: int = SAMPLES):
+    """The frame over the box ``pos (y, x), size (h, w)`` on a grid of ``cells`` (rows and columns,
+    :func:`grid_of`): ``([gh, gw, 3] float32 mean colour of each cell, [gh, gw] bool cell centre
+    inside the frame)``.
+
+    Cell ``(u, v)`` covers ``pos + (u, v) * size / (gh, gw)`` to one cell further; its colour is the
     mean of ``samples x samples`` nearest-pixel reads at the sub-cell centres (clamped to the frame):
     :func:`jwnn.track.sampling.sample_region` without a margin.
     """
-    return sample_region(frame, pos, size / cells, frame_hw, (cells, cells), 0, samples)
+    grid = grid_of(cells)
+    return sample_region(frame, pos, size / jnp.asarray(grid, jnp.float32), frame_hw, grid, 0, samples)
 
 
 def n_bins() -> int:
@@ -98,20 +108,35 @@ def _levels(region, levels: int, reads: int = 1):
     return quantize(region, levels, 0.0, 256.0)
 
 
-def colour_bins(region, reads: int = 1):
-    """``[..., 3]`` RGB in 0..255 (float, or integer: the sums of ``reads`` pixels) -> ``[..., C]`` int32: each
-    cell's joint HSV bin and, after the HSV bins, its joint RGB bin (C = 2; C = 1 with
-    ``RGB_LEVELS = 0``): two histograms of one cell, read as independent (naive Bayes). The HSV bin is
-    that of the colour quantised to ``LUT_BITS`` bits a channel (its cell centre,
-    :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is the colour quantised to
-    ``RGB_LEVELS`` levels a channel."""
+def colour_key(region, reads: int = 1):
+    """``[..., 3]`` RGB in 0..255 (float, or integer: the sums of ``reads`` pixels) -> ``[...]`` int32:
+    the colour quantised to ``LUT_BITS`` bits a channel, ``(r << 2 LUT_BITS) | (g << LUT_BITS) | b``
+    (one number a cell: the bins of :func:`bins_of_key` follow from it)."""
     q = _levels(region, 2**LUT_BITS, reads)  # [..., 3]
-    key = (q[..., 0] << (2 * LUT_BITS)) | (q[..., 1] << LUT_BITS) | q[..., 2]
+    return (q[..., 0] << (2 * LUT_BITS)) | (q[..., 1] << LUT_BITS) | q[..., 2]
+
+
+def bins_of_key(key):
+    """``[...]`` colour keys (:func:`colour_key`) -> ``[..., C]`` int32: each cell's joint HSV bin and,
+    after the HSV bins, its joint RGB bin (C = 2; C = 1 with ``RGB_LEVELS = 0``): two histograms of
+    one cell, read as independent (naive Bayes). The HSV bin is that of the key's colour (its cell
+    centre, :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is the key's colour
+    at ``RGB_LEVELS`` levels a channel (its top bits: ``RGB_LEVELS`` a power of two up to
+    ``2**LUT_BITS``, so it is the colour itself quantised to that many levels)."""
     codes = [jnp.asarray(_hsv_table(tuple(BINS), LUT_BITS)).at[key].get(mode="promise_in_bounds").astype(jnp.int32)]
     if RGB_LEVELS:
-        r = _levels(region, RGB_LEVELS, reads)
-        codes.append(BINS[0] * BINS[1] * BINS[2] + (r[..., 0] * RGB_LEVELS + r[..., 1]) * RGB_LEVELS + r[..., 2])
+        if RGB_LEVELS & (RGB_LEVELS - 1) or RGB_LEVELS > 2**LUT_BITS:
+            raise ValueError(f"RGB_LEVELS must be a power of two up to 2**LUT_BITS; got {RGB_LEVELS}")
+        drop, top = LUT_BITS - (RGB_LEVELS.bit_length() - 1), RGB_LEVELS - 1
+        r, g, b = ((key >> (shift + drop)) & top for shift in (2 * LUT_BITS, LUT_BITS, 0))
+        codes.append(BINS[0] * BINS[1] * BINS[2] + (r * RGB_LEVELS + g) * RGB_LEVELS + b)
     return jnp.stack(codes, -1)
+
+
+def colour_bins(region, reads: int = 1):
+    """``[..., 3]`` RGB in 0..255 (float, or integer: the sums of ``reads`` pixels) -> ``[..., C]`` int32
+    bins (:func:`bins_of_key` of :func:`colour_key`)."""
+    return bins_of_key(colour_key(region, reads))
 
 
 def densities(idx, weight, k: int):
@@ -122,32 +147,35 @@ def densities(idx, weight, k: int):
     return counts / jnp.maximum(counts.sum(), 1.0)
 
 
-def _grid_bins(frame, pos, size, frame_hw, cells: int, samples: int):
-    """The bins ``[cells, cells, C]`` of :func:`grid_sample` and its inside-mask. On a uint8 frame
+def _grid_bins(frame, pos, size, frame_hw, cells, samples: int):
+    """The bins ``[gh, gw, C]`` of :func:`grid_sample` and its inside-mask. On a uint8 frame
     with ``samples**2`` a power of two, the bins come from the integer sums of each cell's reads:
     the same bins as from the float means, and XLA's CPU float conversions and reduces were a third
     of the mask's time."""
     if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
-        pix, inside = sample_pixels(frame, pos, size / cells, frame_hw, (cells, cells), 0, samples)
+        gh, gw = grid_of(cells)
+        pix, inside = sample_pixels(frame, pos, size / jnp.asarray((gh, gw), jnp.float32), frame_hw, (gh, gw), 0,
+                                    samples)
         if samples > 1:
-            pix = pix.reshape(cells, samples, cells, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
+            pix = pix.reshape(gh, samples, gw, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
         return colour_bins(pix, samples * samples), inside
     region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples)
     return colour_bins(region), inside
 
 
-def _ring(frame, pos, size, frame_hw, cells: int):
-    """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(cells, RING_CELLS)``) and
+def _ring(frame, pos, size, frame_hw, cells):
+    """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(the grid's long side,
+    RING_CELLS)``) and
     which of its cells are surroundings ``[c, c]`` (inside the frame, outside the box)."""
     grown = size * RING
-    cells = min(cells, RING_CELLS)
+    cells = min(max(grid_of(cells)), RING_CELLS)
     idx, inside = _grid_bins(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
     u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
     out_y, out_x = (u < 0) | (u >= 1), (u < 0) | (u >= 1)
     return idx, inside & (out_y[:, None] | out_x[None, :])
 
 
-def init(frame, pos, size, frame_hw, cells: int) -> SegModel:
+def init(frame, pos, size, frame_hw, cells) -> SegModel:
     """The model of the first frame: the box's colours (object) against its ring's (surroundings)."""
     k = n_bins()
     idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
@@ -163,8 +191,9 @@ def posterior(model: SegModel, idx):
     return po / jnp.maximum(po + pr, 1e-30)
 
 
-def segment(model: SegModel, frame, pos, size, frame_hw, cells: int, threshold: float):
-    """``(mask [cells, cells] bool over the box, bins [cells, cells, C], inside [cells, cells])``: the
+def segment(model: SegModel, frame, pos, size, frame_hw, cells, threshold: float):
+    """``(mask [gh, gw] bool over the box, bins [gh, gw, C], inside [gh, gw])`` on the grid ``cells``
+    (:func:`grid_of`): the
     cells whose posterior is above ``threshold``, opened then closed (3 x 3)."""
     idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
     take = lambda d: d.at[idx].get(mode="promise_in_bounds").prod(-1)
@@ -173,22 +202,26 @@ def segment(model: SegModel, frame, pos, size, frame_hw, cells: int, threshold: 
     return open_close(on & inside), idx, inside
 
 
-def update(model: SegModel, frame, pos, size, frame_hw, cells: int, mask, idx, inside, learn) -> SegModel:
+def update(model: SegModel, frame, pos, size, frame_hw, cells, mask, idx, inside, learn) -> SegModel:
     """The model after a frame: when ``learn``, both densities move ``RATE`` of the way towards this
     frame's: the mask's cells (``idx`` their bins; the box's cells inside the frame when the mask
-    holds under ``MIN_SHARE`` of the grid) and the ring's."""
-    k = model.obj.shape[0]
-    enough = mask.sum() >= MIN_SHARE * cells * cells
-    st = UPDATE_STRIDE
-    obj_idx, obj_on = idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st]
-    ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
-    # the two histograms of :func:`densities` in one scatter (rows: object, surroundings)
-    flat = lambda i, on, row: (i.reshape(-1) + row * k, jnp.broadcast_to(on[..., None], i.shape).reshape(-1))
-    (oi, ow), (ri, rw) = flat(obj_idx, obj_on, 0), flat(ring_idx, ring_on, 1)
-    counts = jnp.zeros(2 * k, jnp.float32).at[jnp.concatenate([oi, ri])].add(
-        jnp.concatenate([ow, rw]).astype(jnp.float32), mode="promise_in_bounds").reshape(2, k)
-    total = counts.sum(1, keepdims=True)
-    old = jnp.stack([model.obj, model.rest])
-    rate = jnp.where(learn, RATE, 0.0)
-    new = jnp.where(total > 0, (1 - rate) * old + rate * counts / jnp.maximum(total, 1.0), old)  # nothing seen
-    return SegModel(new[0], new[1])  # (a box off the frame): the old densities
+    holds under ``MIN_SHARE`` of the grid) and the ring's. Otherwise the model is kept, and a single
+    clip's step (a scalar ``learn``: ``lax.cond``) skips the ring's read and the counting; under
+    ``vmap`` both branches run and the lanes pick theirs."""
+    def learned():
+        k = model.obj.shape[0]
+        enough = mask.sum() >= MIN_SHARE * mask.size
+        st = UPDATE_STRIDE
+        obj_idx, obj_on = idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st]
+        ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
+        # the two histograms of :func:`densities` in one scatter (rows: object, surroundings)
+        flat = lambda i, on, row: (i.reshape(-1) + row * k, jnp.broadcast_to(on[..., None], i.shape).reshape(-1))
+        (oi, ow), (ri, rw) = flat(obj_idx, obj_on, 0), flat(ring_idx, ring_on, 1)
+        counts = jnp.zeros(2 * k, jnp.float32).at[jnp.concatenate([oi, ri])].add(
+            jnp.concatenate([ow, rw]).astype(jnp.float32), mode="promise_in_bounds").reshape(2, k)
+        total = counts.sum(1, keepdims=True)
+        old = jnp.stack([model.obj, model.rest])
+        new = jnp.where(total > 0, (1 - RATE) * old + RATE * counts / jnp.maximum(total, 1.0), old)  # nothing
+        return SegModel(new[0], new[1])  # seen (a box off the frame): the old densities
+
+    return jax.lax.cond(jnp.asarray(learn, bool), learned, lambda: model)
