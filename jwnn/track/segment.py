@@ -26,6 +26,7 @@ gain over the retina-cell mask, the RGB histogram and the threshold 0.8 a little
 """
 from __future__ import annotations
 
+import functools
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -123,6 +124,12 @@ def bins_of_key(key):
     centre, :func:`jwnn.encode.gregor.hsv_bins`), one table lookup; the RGB bin is the key's colour
     at ``RGB_LEVELS`` levels a channel (its top bits: ``RGB_LEVELS`` a power of two up to
     ``2**LUT_BITS``, so it is the colour itself quantised to that many levels)."""
+    return jnp.stack(_codes(key), -1)
+
+
+def _codes(key) -> list:
+    """The C bins of :func:`bins_of_key`, one array each (so that a cell's key is computed once for
+    all of them: stacked, XLA computes each element of the stack from the frame again)."""
     codes = [jnp.asarray(_hsv_table(tuple(BINS), LUT_BITS)).at[key].get(mode="promise_in_bounds").astype(jnp.int32)]
     if RGB_LEVELS:
         if RGB_LEVELS & (RGB_LEVELS - 1) or RGB_LEVELS > 2**LUT_BITS:
@@ -130,7 +137,7 @@ def bins_of_key(key):
         drop, top = LUT_BITS - (RGB_LEVELS.bit_length() - 1), RGB_LEVELS - 1
         r, g, b = ((key >> (shift + drop)) & top for shift in (2 * LUT_BITS, LUT_BITS, 0))
         codes.append(BINS[0] * BINS[1] * BINS[2] + (r * RGB_LEVELS + g) * RGB_LEVELS + b)
-    return jnp.stack(codes, -1)
+    return codes
 
 
 def colour_bins(region, reads: int = 1):
@@ -147,39 +154,40 @@ def densities(idx, weight, k: int):
     return counts / jnp.maximum(counts.sum(), 1.0)
 
 
-def _grid_bins(frame, pos, size, frame_hw, cells, samples: int):
-    """The bins ``[gh, gw, C]`` of :func:`grid_sample` and its inside-mask. On a uint8 frame
-    with ``samples**2`` a power of two, the bins come from the integer sums of each cell's reads:
-    the same bins as from the float means, and XLA's CPU float conversions and reduces were a third
-    of the mask's time."""
+def _grid_key(frame, pos, size, frame_hw, cells, samples: int):
+    """The colour keys ``[gh, gw]`` (:func:`colour_key`) of :func:`grid_sample` and its inside-mask.
+    On a uint8 frame with ``samples**2`` a power of two, the keys come from the integer sums of each
+    cell's reads: the same keys as from the float means, and XLA's CPU float conversions and reduces
+    were a third of the mask's time."""
     if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
         gh, gw = grid_of(cells)
         pix, inside = sample_pixels(frame, pos, size / jnp.asarray((gh, gw), jnp.float32), frame_hw, (gh, gw), 0,
                                     samples)
         if samples > 1:
             pix = pix.reshape(gh, samples, gw, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
-        return colour_bins(pix, samples * samples), inside
+        return colour_key(pix, samples * samples), inside
     region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples)
-    return colour_bins(region), inside
+    return colour_key(region), inside
 
 
 def _ring(frame, pos, size, frame_hw, cells):
     """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(the grid's long side,
-    RING_CELLS)``) and
-    which of its cells are surroundings ``[c, c]`` (inside the frame, outside the box)."""
+    RING_CELLS)``) and which of its cells are surroundings ``[c, c]`` (inside the frame, outside the
+    box)."""
     grown = size * RING
     cells = min(max(grid_of(cells)), RING_CELLS)
-    idx, inside = _grid_bins(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
+    key, inside = _grid_key(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
     u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
     out_y, out_x = (u < 0) | (u >= 1), (u < 0) | (u >= 1)
-    return idx, inside & (out_y[:, None] | out_x[None, :])
+    return bins_of_key(key), inside & (out_y[:, None] | out_x[None, :])
 
 
 def init(frame, pos, size, frame_hw, cells) -> SegModel:
     """The model of the first frame: the box's colours (object) against its ring's (surroundings)."""
     k = n_bins()
-    idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
+    key, inside = _grid_key(frame, pos, size, frame_hw, cells, SAMPLES)
     ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
+    idx = bins_of_key(key)
     return SegModel(densities(idx, inside, k), densities(ring_idx, ring_on, k))
 
 
@@ -193,13 +201,13 @@ def posterior(model: SegModel, idx):
 
 def segment(model: SegModel, frame, pos, size, frame_hw, cells, threshold: float):
     """``(mask [gh, gw] bool over the box, bins [gh, gw, C], inside [gh, gw])`` on the grid ``cells``
-    (:func:`grid_of`): the
-    cells whose posterior is above ``threshold``, opened then closed (3 x 3)."""
-    idx, inside = _grid_bins(frame, pos, size, frame_hw, cells, SAMPLES)
-    take = lambda d: d.at[idx].get(mode="promise_in_bounds").prod(-1)
+    (:func:`grid_of`): the cells whose posterior is above ``threshold``, opened then closed (3 x 3)."""
+    key, inside = _grid_key(frame, pos, size, frame_hw, cells, SAMPLES)
+    codes = _codes(key)
+    take = lambda d: functools.reduce(jnp.multiply, [d.at[c].get(mode="promise_in_bounds") for c in codes])
     po, pr = take(model.obj), take(model.rest)
     on = po * (1 - threshold) > pr * threshold  # posterior(model, idx) > threshold, without the division
-    return open_close(on & inside), idx, inside
+    return open_close(on & inside), jnp.stack(codes, -1), inside
 
 
 def update(model: SegModel, frame, pos, size, frame_hw, cells, mask, idx, inside, learn) -> SegModel:
