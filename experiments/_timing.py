@@ -32,9 +32,9 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
     """The object mask's cost, two ways, each with the mask (``outputs=("mi_centre", "mask")``, what
     the harness asks for) and without it (``("mi_centre",)``), interleaved rounds, medians:
 
-    - ``step_*``: one compiled step called ``reps`` times on the same state and frame 1 (the same
-      branch every call: no learning after the first);
-    - ``scan_*``: seconds per frame of the whole in-memory ``clip`` through the scan path (the steps
+    - ``step_*`` (ms): one compiled step called ``reps`` times on the same state and frame 1 (the state
+      is not carried on: every call does frame 1's work);
+    - ``scan_*`` (ms): time per frame of the whole in-memory ``clip`` through the scan path (the steps
       as the tracker runs them, learning and forgetting included).
 
     ``*_share`` is the mask's part of the time with it: ``1 - without / with`` (the fps it costs)."""
@@ -72,5 +72,5 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
     out = {"clip": clip.name}
     for k in ("step", "scan"):
         w, wo = float(np.median(t[k, "with"])), float(np.median(t[k, "without"]))
-        out.update({f"{k}_s": w, f"{k}_without_mask_s": wo, f"{k}_mask_share": 1.0 - wo / w})
+        out.update({f"{k}_ms": 1e3 * w, f"{k}_without_mask_ms": 1e3 * wo, f"{k}_mask_share": 1.0 - wo / w})
     return out

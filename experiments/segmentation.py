@@ -145,7 +145,7 @@ def markdown(out: dict, title: str) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |")
     t = out["timing"]
     if t:
-        ms = lambda k: f"{t[k + '_s'] * 1e3:.3f} ms with the mask, {t[k + '_without_mask_s'] * 1e3:.3f} ms without"
+        ms = lambda k: f"{t[k + '_ms']:.3f} ms with the mask, {t[k + '_without_mask_ms']:.3f} ms without"
         lines += ["", f"mask cost ({t['clip']}, medians of interleaved rounds): the whole clip through the scan path "
                   f"{ms('scan')} a frame: the mask costs {100 * t['scan_mask_share']:.1f} % of the fps; one step "
                   f"repeated on frame 1 {ms('step')}: {100 * t['step_mask_share']:.1f} %; host upsampling to frame "
