@@ -3,7 +3,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from jwnn.baselines.hiob.online import (OcnnParams, lax_conv, conv_same, gaussian_target,
                                         init_ocnn, make_trainer, mse)
@@ -48,9 +48,11 @@ def np_gaussian(m, box, sigma):
 @settings(max_examples=10, deadline=None)
 @given(x=st.floats(-3, 10), y=st.floats(-3, 10), w=st.floats(0.5, 8), h=st.floats(0.5, 8),
        sigma=st.sampled_from([0.6, 0.8]))
+@example(x=0.0, y=0.0, w=1.0, h=0.5000000000000001, sigma=0.6)  # a box edge that float32 rounds onto a cell centre
 def test_gaussian_target_matches_numpy(x, y, w, h, sigma):
-    got = np.asarray(gaussian_target(12, jnp.array([x, y, w, h]), sigma))
-    np.testing.assert_allclose(got, np_gaussian(12, (x, y, w, h), sigma), atol=2e-5)
+    box = np.float32([x, y, w, h])  # the reference sees the box the float32 kernel sees
+    got = np.asarray(gaussian_target(12, jnp.asarray(box), sigma))
+    np.testing.assert_allclose(got, np_gaussian(12, tuple(box.astype(np.float64)), sigma), atol=2e-5)
 
 
 M, C = 8, 6
