@@ -27,7 +27,8 @@ import numpy as np
 
 from jwnn.metrics import box_pixel_range
 
-__all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "pack_bits", "unpack_bits", "open_close_words", "open_close",
+__all__ = ["DEFAULT_THRESHOLD", "CLEANS", "MODES", "threshold_of", "majority3x3", "pack_bits", "unpack_bits",
+           "open_close_words", "open_close",
            "cell_mask", "cell_mask_of", "cell_mask_np", "cell_masks", "upsample", "CellMasks", "for_clip", "result_masks",
            "REFINES", "grabcut_refine", "RefinedMasks", "refine_masks"]
 
@@ -90,7 +91,6 @@ def unpack_bits(words, w: int) -> jax.Array:
 
 def open_close_words(words, w: int) -> jax.Array:
     """:func:`open_close` of a mask of width ``w`` packed by :func:`pack_bits`, packed."""
-    q = words.shape[1]
     valid = pack_bits(jnp.ones((1, w), bool))[0]  # [q] the bits that are cells (the rest: outside)
     erode = lambda x: _packed_window(x | ~valid, 3, jnp.bitwise_and, True)  # outside is on for an erosion
     dilate5 = lambda x: _packed_window(x & valid, 5, jnp.bitwise_or, False)  # and off for a dilation
@@ -102,9 +102,9 @@ def open_close(m) -> jax.Array:
     nor dilates.
 
     The two dilations in the middle are one 5x5 dilation, and the mask is packed 32 cells to a
-    word (:func:`open_close_words`), so the four 3x3 steps are three word-wide ones (1.5x the
-    separable bool version on XLA's CPU backend, whose element loops cost the same for a bit as for
-    a float)."""
+    word (:func:`open_close_words`), so the four 3x3 steps are three word-wide ones (about 1.4x the
+    separable bool version on a 128 x 128 mask on XLA's CPU backend, whose element loops cost about
+    the same for a bit as for a float)."""
     m = jnp.asarray(m, bool)
     return unpack_bits(open_close_words(pack_bits(m), m.shape[1]), m.shape[1])
 
