@@ -10,7 +10,10 @@ CPU may be shared: the figures are lower bounds, the ratios are measured in the 
 The paper preset runs on the papers' 70 x 70 retina (Gregor, n = 8, R = 10); the default on its own
 retina for the clip's first box (16 cells on the long side, several probes a frame).
 
-    python experiments/bench_speed.py [--reps 200]
+    python experiments/bench_speed.py [--reps 200] [--real ../shared/clips/davis_blackswan]
+
+``default_real``: the default's figures on a real clip too (480 x 854 frames: the host loop's
+per-frame transfers cost more there than on the small built-in clip).
 """
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
@@ -27,10 +31,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from _timing import load_state, mask_cost, median_ms
+from jwnn.clips import load_clip
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
 from jwnn.track import TrackerConfig, build, track
 from jwnn.track.tracker import EVAL_OUTPUTS
+
+
+REAL_CLIP = Path(__file__).resolve().parents[1].parent / "shared" / "clips" / "davis_blackswan"
 
 
 def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dict:
@@ -68,6 +76,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3, help="interleaved host / scan runs; the best of each")
+    ap.add_argument("--real", type=Path, default=REAL_CLIP,
+                    help="a real clip also timed with the default (skipped when it is not there)")
     args = ap.parse_args()
     lazy = make_dough_clip(seed=0)
     clip = Clip(lazy.name, lazy.load_all(), lazy.boxes, lazy.valid)  # in memory: the scan path can take it
@@ -81,6 +91,12 @@ def main():
                             args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
     out["default_mask"] = mask_cost(default, clip)  # the object mask's share of the default's time
+    if args.real.exists():  # a real clip beside the built-in one: bigger frames, a host loop that costs more
+        real = load_clip(args.real)
+        real = Clip(real.name, real.load_all(), real.boxes, real.valid)
+        out["default_real"] = {"clip": real.name, **bench(default, real, real.first_box,
+                                                          default.retina_for(real.first_box[2:]), args.reps,
+                                                          args.repeats)}
     out.update(before, load_after=load_state()["load"])
     rnd = lambda d: {k: (rnd(v) if isinstance(v, dict) else round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
     print(json.dumps(rnd(out)))
