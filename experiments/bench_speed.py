@@ -12,8 +12,8 @@ retina for the clip's first box (16 cells on the long side, several probes a fra
 
     python experiments/bench_speed.py [--reps 200] [--real ../shared/clips/davis_blackswan]
 
-``default_real``: the default's figures on a real clip too (480 x 854 frames: the host loop's
-per-frame transfers cost more there than on the small built-in clip).
+``default_real``: the default's figures on a real clip too (480 x 854 frames, beside the small
+built-in clip).
 """
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def main():
                             args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
     out["default_mask"] = mask_cost(default, clip)  # the object mask's share of the default's time
-    if args.real.exists():  # a real clip beside the built-in one: bigger frames, a host loop that costs more
+    if args.real.exists():  # a real clip beside the built-in one: bigger frames
         real = load_clip(args.real)
         real = Clip(real.name, real.load_all(), real.boxes, real.valid)
         out["default_real"] = {"clip": real.name, **bench(default, real, real.first_box,
