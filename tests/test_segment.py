@@ -87,6 +87,16 @@ def test_densities_equal_the_reference(idx, weight):
     np.testing.assert_allclose(got, ref.ref_density(idx, weight, K), atol=1e-6)
 
 
+@settings(max_examples=20, deadline=None)
+@given(arrays(np.int32, (4, 5, 2), elements=st.integers(0, K - 1)), arrays(bool, (4, 5)),
+       arrays(np.int32, (3, 3, 2), elements=st.integers(0, K - 1)), arrays(bool, (3, 3)))
+def test_densities_of_counts_each_part_as_densities(i1, w1, i2, w2):
+    got = np.asarray(SG.densities_of([(jnp.asarray(i1), jnp.asarray(w1)), (jnp.asarray(i2), jnp.asarray(w2))], K))
+    assert got.shape == (2, K)
+    np.testing.assert_allclose(got[0], ref.ref_density(i1, w1, K), atol=1e-6)
+    np.testing.assert_allclose(got[1], ref.ref_density(i2, w2, K), atol=1e-6)
+
+
 def _model(rng, k=K, sparse=0.7):
     a = rng.random(k) * (rng.random(k) > sparse)
     b = rng.random(k) * (rng.random(k) > sparse)

@@ -41,7 +41,7 @@ from jwnn.track.sampling import sample_pixels, sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
            "UPDATE_STRIDE", "SegModel", "grid_of", "grid_sample", "n_bins", "colour_key", "bins_of_key", "colour_bins",
-           "densities", "init", "posterior", "segment", "update"]
+           "densities", "densities_of", "init", "posterior", "segment", "update"]
 
 BINS = (32, 8, 8)  # joint HSV bins (hue, saturation, value) of the segmenter's colour model
 RGB_LEVELS = 16  # and joint RGB bins, this many levels a channel (0: the HSV histogram alone)
@@ -149,9 +149,17 @@ def colour_bins(region, reads: int = 1):
 def densities(idx, weight, k: int):
     """``[K]`` float32 densities of the bins ``idx [..., C]`` counted with ``weight [...]`` (0 / 1 per
     cell): each of the C histograms sums to 1 / C (all zero when no cell counts)."""
-    w = jnp.broadcast_to(weight.astype(jnp.float32)[..., None], idx.shape)
-    counts = jnp.zeros(k, jnp.float32).at[idx.reshape(-1)].add(w.reshape(-1), mode="promise_in_bounds")
-    return counts / jnp.maximum(counts.sum(), 1.0)
+    return densities_of([(idx, weight)], k)[0]
+
+
+def densities_of(parts, k: int):
+    """``[len(parts), K]``: :func:`densities` of each ``(idx, weight)`` of ``parts``, all counted in
+    one scatter (a row each)."""
+    flat = [(i.reshape(-1) + row * k, jnp.broadcast_to(w.astype(jnp.float32)[..., None], i.shape).reshape(-1))
+            for row, (i, w) in enumerate(parts)]
+    idx, w = (jnp.concatenate(v) for v in zip(*flat))
+    counts = jnp.zeros(len(parts) * k, jnp.float32).at[idx].add(w, mode="promise_in_bounds").reshape(len(parts), k)
+    return counts / jnp.maximum(counts.sum(1, keepdims=True), 1.0)
 
 
 def _grid_key(frame, pos, size, frame_hw, cells, samples: int):
@@ -222,14 +230,10 @@ def update(model: SegModel, frame, pos, size, frame_hw, cells, mask, idx, inside
         st = UPDATE_STRIDE
         obj_idx, obj_on = idx[::st, ::st], jnp.where(enough, mask, inside)[::st, ::st]
         ring_idx, ring_on = _ring(frame, pos, size, frame_hw, cells)
-        # the two histograms of :func:`densities` in one scatter (rows: object, surroundings)
-        flat = lambda i, on, row: (i.reshape(-1) + row * k, jnp.broadcast_to(on[..., None], i.shape).reshape(-1))
-        (oi, ow), (ri, rw) = flat(obj_idx, obj_on, 0), flat(ring_idx, ring_on, 1)
-        counts = jnp.zeros(2 * k, jnp.float32).at[jnp.concatenate([oi, ri])].add(
-            jnp.concatenate([ow, rw]).astype(jnp.float32), mode="promise_in_bounds").reshape(2, k)
-        total = counts.sum(1, keepdims=True)
+        dens = densities_of([(obj_idx, obj_on), (ring_idx, ring_on)], k)  # rows: object, surroundings
         old = jnp.stack([model.obj, model.rest])
-        new = jnp.where(total > 0, (1 - RATE) * old + RATE * counts / jnp.maximum(total, 1.0), old)  # nothing
-        return SegModel(new[0], new[1])  # seen (a box off the frame): the old densities
+        seen = dens.sum(1, keepdims=True) > 0  # nothing seen (a box off the frame): the old densities
+        new = jnp.where(seen, (1 - RATE) * old + RATE * dens, old)
+        return SegModel(new[0], new[1])
 
     return jax.lax.cond(jnp.asarray(learn, bool), learned, lambda: model)
