@@ -1,17 +1,18 @@
 """Shared by ablation.py and crossval.py: run named DRASiW configs over the shared clips and the
-built-in dough clip, one result file per (config, clip) so every run resumes and configs are shared.
+built-in dough clip, each (config, clip) a record in the harness's result store
+(:mod:`jwnn.evaluate.runner`: ``results/<tracker>/<clip>.json`` and the boxes beside it, the tracker
+named ``levers-<config key>``), so every run resumes by the harness's rule and configs are shared.
 
 Each record: the metrics of DESIGN.md from the tracker's boxes (SR with R = 10, whatever the
-tracker's radius), fps inside the tracker, the config and the code version. Clips are decoded once
-and every config runs on them in turn (frames are held for one clip at a time).
+tracker's radius), fps inside the tracker (:mod:`jwnn.timing`'s rule, its timing record beside), the
+config, its settings hash and the code version. Clips are decoded once and every config runs on them
+in turn (frames are held for one clip at a time).
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
-import os
-import subprocess
-import traceback
 from pathlib import Path
 
 import numpy as np
@@ -19,20 +20,16 @@ from tqdm.auto import tqdm
 
 from jwnn import metrics
 from jwnn.clips import list_clips, load_clip, make_dough_clip
+from jwnn.evaluate import runner
+from jwnn.timing import code_version
 from jwnn.track import TrackerConfig, track
+
+__all__ = ["DEFAULT_CLIPS", "DOUGH", "KEYS", "REPO", "code_version", "config_key", "means", "run_configs", "store_name"]
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CLIPS = REPO.parent / "shared" / "clips"
 KEYS = ("precision20", "auc", "sr", "te", "fps")
 DOUGH = "dough"
-
-
-def code_version() -> str:
-    try:
-        return subprocess.run(["git", "describe", "--always", "--dirty"], cwd=REPO, capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 # settings added after results were cached, with their "off" value: a config that holds the off
@@ -43,6 +40,11 @@ LATER_SETTINGS = {"box_fit": 0.0}
 def config_key(cfg: TrackerConfig) -> str:
     d = {k: v for k, v in cfg.to_dict().items() if not (k in LATER_SETTINGS and v == LATER_SETTINGS[k])}
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def store_name(cfg: TrackerConfig) -> str:
+    """The tracker's name in the result store: one folder per config."""
+    return f"levers-{config_key(cfg)}"
 
 
 def _summary(res, clip) -> dict:
@@ -56,53 +58,47 @@ def _summary(res, clip) -> dict:
     return out
 
 
-def _atomic_json(path: Path, obj) -> None:
-    tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, default=float))
-    os.replace(tmp, path)
-
-
 def run_configs(configs: dict[str, TrackerConfig], clips_dir: Path = DEFAULT_CLIPS, cache: Path | None = None,
                 dough: bool = True, progress: bool = True) -> dict[str, dict[str, dict]]:
-    """``{name: {clip: record}}`` for every config on every clip (records cached under ``cache``)."""
-    cache = Path(cache or REPO / "runs" / "levers")
-    cache.mkdir(parents=True, exist_ok=True)
-    version = code_version()
+    """``{name: {clip: record}}`` for every config on every clip; the records live in the result
+    store under ``cache`` (default ``runs/levers``). A record complete there with the config's
+    settings hash is read back; a failed one (``"error"``) is run again."""
+    store = Path(cache or REPO / "runs" / "levers")
     paths = list_clips(clips_dir) if clips_dir and Path(clips_dir).is_dir() else []
     sources = [(p.name, lambda p=p: load_clip(p)) for p in paths]
     if dough:
         sources.append((DOUGH, lambda: make_dough_clip(seed=0)))
+    named = {name: (cfg, store_name(cfg)) for name, cfg in configs.items()}
+    hashes = {tracker: runner.settings_hash(tracker, cfg, cfg.seed) for cfg, tracker in named.values()}
     out: dict[str, dict[str, dict]] = {name: {} for name in configs}
     bar = tqdm(total=len(sources) * len(configs), desc="levers", unit="run", disable=not progress)
     for clip_name, load in sources:
         todo = []
-        for name, cfg in configs.items():
-            f = cache / f"{config_key(cfg)}_{clip_name}.json"
-            if f.exists():
-                out[name][clip_name] = json.loads(f.read_text())
+        for name, (cfg, tracker) in named.items():
+            if runner.is_complete(store, tracker, clip_name, None, hashes[tracker]):
+                out[name][clip_name] = runner.read_record(store, tracker, clip_name)
                 bar.update()
             else:
-                todo.append((name, cfg, f))
+                todo.append((name, cfg, tracker))
         if not todo:
             continue
         try:
             clip = load()
             frames = clip.load_all() if hasattr(clip, "load_all") else None
-            if frames is not None:
-                clip = type(clip)(clip.name, frames, clip.boxes, clip.valid, clip.fps, clip.masks, clip.phases)
+            clip = dataclasses.replace(clip, name=clip_name, **({"frames": frames} if frames is not None else {}))
         except Exception as e:  # a clip that cannot be read fails every config, the rest go on
-            for name, _, _ in todo:
-                out[name][clip_name] = {"error": f"{type(e).__name__}: {e}"}
+            for name, _, tracker in todo:
+                out[name][clip_name] = runner.write_failure(store, tracker, clip_name, e, hashes[tracker])
                 bar.update()
             continue
-        for name, cfg, f in todo:
+        for name, cfg, tracker in todo:
             try:
                 res = track(clip, cfg, progress=False, keep_images=False)
-                rec = _summary(res, clip) | {"config": cfg.to_dict(), "code": version, "sr_radius": metrics.SR_RADIUS}
-                _atomic_json(f, rec)
-            except Exception as e:
-                rec = {"error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc(limit=3)}
-            out[name][clip_name] = rec
+                rec = _summary(res, clip) | {"config": cfg.to_dict(), "settings_hash": hashes[tracker],
+                                             "timing": res.timing.record()}
+                out[name][clip_name] = runner.write_result(store, tracker, clip, res.boxes, rec)
+            except Exception as e:  # noqa: BLE001 - recorded, the rest go on
+                out[name][clip_name] = runner.write_failure(store, tracker, clip_name, e, hashes[tracker])
             bar.update()
     bar.close()
     return out

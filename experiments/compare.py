@@ -25,7 +25,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 from pathlib import Path
 
@@ -47,12 +46,11 @@ def single_thread_env(threads: int) -> None:
 
 
 def code_version() -> str:
-    """``git describe --always --dirty`` of this checkout (the short hash, "-dirty" with local changes)."""
-    try:
-        return subprocess.run(["git", "describe", "--always", "--dirty"], cwd=REPO, capture_output=True,
-                              text=True, timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    """:func:`jwnn.timing.code_version` (imported when called: jwnn imports jax, which must come after
+    :func:`single_thread_env`)."""
+    from jwnn.timing import code_version as version
+
+    return version()
 
 
 def machine() -> str:
