@@ -1,45 +1,33 @@
 """The DRASiW tracker with default settings on every clip in ../shared/clips, once per filter.
 
-Writes a markdown table and a JSON of SR, precision@20, AUC, TE and fps per clip and their means;
-a clip that fails is recorded with its error and the others go on.
+Writes a markdown table and a JSON of SR, precision@20, AUC, TE and fps per clip and their means.
+The runs are :func:`_levers.run_configs`'s: each (filter, clip) a record in the harness's result store
+(``--cache``, default ``runs/levers``), so a second run resumes, and a clip that fails is recorded with
+its error while the others go on.
 
     python experiments/real_clips.py [--clips ../shared/clips] [--filters default,gregor,otsu]
-                                     [--json real_clips.json] [--md real_clips.md]
+                                     [--json real_clips.json] [--md real_clips.md] [--cache DIR]
 """
 from __future__ import annotations
 
 import argparse
 import json
-import traceback
 from pathlib import Path
 
-import numpy as np
-from tqdm.auto import tqdm
-
-from jwnn.clips import list_clips, load_clip
-from jwnn.track import TrackerConfig, summarize, track
-
-KEYS = ("sr", "precision20", "auc", "te", "fps")
-DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
+from _levers import DEFAULT_CLIPS, KEYS, means, run_configs
+from jwnn.track import TrackerConfig
 
 
-def run(clips_dir: Path, filters: list[str]) -> dict:
-    results: dict = {}
-    paths = list_clips(clips_dir)
-    for filt in filters:
-        cfg = TrackerConfig() if filt == "default" else TrackerConfig(filter=filt)
-        name = f"drasiw-{filt}" if filt != "default" else "drasiw"
-        table = results.setdefault(name, {})
-        for path in tqdm(paths, desc=name, unit="clip"):
-            try:
-                clip = load_clip(path)
-                res = track(clip, cfg, progress=False, keep_images=False)
-                m = summarize(res, clip)
-                table[clip.name] = {k: m[k] for k in KEYS} | {"frames": m["frames"], "ce": m["ce"]}
-            except Exception as e:  # keep going: record the failure
-                table[path.name] = {"error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc(limit=3)}
-        ok = [v for v in table.values() if "error" not in v]
-        table["mean"] = {k: float(np.mean([v[k] for v in ok])) for k in KEYS} if ok else {}
+def configs_for(filters: list[str]) -> dict[str, TrackerConfig]:
+    """``drasiw`` (the default filter) and ``drasiw-<filter>`` for the others."""
+    return {("drasiw" if f == "default" else f"drasiw-{f}"): (TrackerConfig() if f == "default" else TrackerConfig(filter=f))
+            for f in filters}
+
+
+def run(clips_dir: Path, filters: list[str], cache: Path | None = None) -> dict:
+    results = run_configs(configs_for(filters), clips_dir, cache=cache, dough=False)
+    for table in results.values():
+        table["mean"] = means(table)
     return results
 
 
@@ -62,8 +50,9 @@ def main():
     ap.add_argument("--filters", default="default,gregor,otsu")
     ap.add_argument("--json", type=Path, default=Path("real_clips.json"))
     ap.add_argument("--md", type=Path, default=Path("real_clips.md"))
+    ap.add_argument("--cache", type=Path, default=None, help="the result store (default runs/levers)")
     args = ap.parse_args()
-    results = run(args.clips, args.filters.split(","))
+    results = run(args.clips, args.filters.split(","), args.cache)
     flat = {clip: {k: row.get(k) for k in KEYS} for clip, row in results.get("drasiw", {}).items()}
     args.json.write_text(json.dumps({"per_filter": results, **flat}, indent=2, default=float))
     args.md.write_text(markdown(results))
