@@ -22,10 +22,68 @@ def median_ms(fn, *args, reps: int = 200, warmup: int = 3) -> float:
     return float(np.median(times) * 1e3)
 
 
+def round_medians_ms(fn, *args, rounds: int = 10, reps: int = 50) -> list[float]:
+    """:func:`median_ms` of ``rounds`` rounds of ``reps`` calls each: on a CPU whose speed moves
+    (a shared machine: this one ran the same code 1.0-2x slower from one minute to the next), the
+    spread of the rounds shows how much of a median is the machine's state; the fastest round is the
+    code's speed on the machine at its best (noise only ever adds time)."""
+    return [median_ms(fn, *args, reps=reps, warmup=1 if i else 3) for i in range(rounds)]
+
+
 def load_state() -> dict:
     """What the figures of a run on a shared CPU depend on: the 1-minute load average and the XLA CPU
     client's thread count (``PJRT_NPROC``; unset: one thread per core, with intra-op partitions)."""
     return {"load": round(os.getloadavg()[0], 2), "pjrt_nproc": os.environ.get("PJRT_NPROC")}
+
+
+MASK_OUTPUTS = {"with": ("mi_centre", "mask"), "without": ("mi_centre",)}  # what the harness asks for, less the mask
+
+
+def _in_memory(clip):
+    import dataclasses
+
+    from jwnn.track import engine  # the benchmarks import jwnn after setting up the path
+
+    return clip if engine.in_memory(clip) else dataclasses.replace(clip, frames=clip.load_all())
+
+
+def _scan_ms(config, clip, name: str) -> float:
+    """ms a frame of the whole in-memory ``clip`` through the scan path, with or without the mask."""
+    from jwnn.track import track
+
+    return 1e3 / track(clip, config, progress=False, outputs=MASK_OUTPUTS[name], path="scan").fps
+
+
+def _medians(t: dict, kinds) -> dict:
+    out = {}
+    for k in kinds:
+        w, wo = float(np.median(t[k, "with"])), float(np.median(t[k, "without"]))
+        out.update({f"{k}_ms": w, f"{k}_without_mask_ms": wo, f"{k}_mask_share": 1.0 - wo / w})
+    return out
+
+
+def scan_mask_cost(config, clip, rounds: int = 3) -> dict:
+    """The mask's cost through the scan path alone (``scan_*`` of :func:`mask_cost`), with the frames
+    stepped (``frames``: T - 1), so that clips sum by their frames (:func:`mask_share_of`)."""
+    clip = _in_memory(clip)
+    for name in MASK_OUTPUTS:
+        _scan_ms(config, clip, name)  # compiled before the rounds
+    t = {("scan", n): [] for n in MASK_OUTPUTS}
+    for _ in range(rounds):
+        for n in MASK_OUTPUTS:
+            t["scan", n].append(_scan_ms(config, clip, n))
+    return {"clip": clip.name, "frames": len(clip) - 1, **_medians(t, ("scan",))}
+
+
+def mask_share_of(costs) -> dict:
+    """The mask's share of the time over several clips' :func:`scan_mask_cost`: the frames' total time
+    with the mask against without it (``1 - without / with``), and the per-clip range."""
+    w = sum(c["scan_ms"] * c["frames"] for c in costs)
+    wo = sum(c["scan_without_mask_ms"] * c["frames"] for c in costs)
+    shares = [c["scan_mask_share"] for c in costs]
+    return {"clips": len(costs), "frames": sum(c["frames"] for c in costs), "scan_s": w / 1e3,
+            "scan_without_mask_s": wo / 1e3, "scan_mask_share": 1.0 - wo / w,
+            "clip_share_min": min(shares), "clip_share_max": max(shares)}
 
 
 def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
@@ -38,39 +96,28 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
       as the tracker runs them, learning and forgetting included).
 
     ``*_share`` is the mask's part of the time with it: ``1 - without / with`` (the fps it costs)."""
-    import dataclasses
+    from jwnn.track import start
 
-    from jwnn.track import engine, start, track  # the benchmarks import jwnn after setting up the path
-
-    if not engine.in_memory(clip):  # the scan path takes in-memory frames
-        clip = dataclasses.replace(clip, frames=clip.load_all())
+    clip = _in_memory(clip)
     frame = jax.device_put(clip.frame(1))
-    outs = {"with": ("mi_centre", "mask"), "without": ("mi_centre",)}
     calls = {}
-    for name, outputs in outs.items():
+    for name, outputs in MASK_OUTPUTS.items():
         trk, state = start(config, clip.frame(0), clip.first_box, outputs=outputs)
         jax.block_until_ready(trk.step(state, frame))
         calls[name] = (trk.step, state)
 
-    def step_s(name):
+    def step_ms(name):
         fn, state = calls[name]
         t0 = now()
         for _ in range(reps):
             jax.block_until_ready(fn(state, frame))
-        return (now() - t0) / reps
+        return (now() - t0) / reps * 1e3
 
-    def scan_s(name):
-        return 1.0 / track(clip, config, progress=False, outputs=outs[name], path="scan").fps
-
-    for name in outs:
-        scan_s(name)  # compiled before the rounds
-    t = {(k, n): [] for k in ("step", "scan") for n in outs}
+    for name in MASK_OUTPUTS:
+        _scan_ms(config, clip, name)  # compiled before the rounds
+    t = {(k, n): [] for k in ("step", "scan") for n in MASK_OUTPUTS}
     for _ in range(rounds):
-        for n in outs:
-            t["step", n].append(step_s(n))
-            t["scan", n].append(scan_s(n))
-    out = {"clip": clip.name}
-    for k in ("step", "scan"):
-        w, wo = float(np.median(t[k, "with"])), float(np.median(t[k, "without"]))
-        out.update({f"{k}_ms": 1e3 * w, f"{k}_without_mask_ms": 1e3 * wo, f"{k}_mask_share": 1.0 - wo / w})
-    return out
+        for n in MASK_OUTPUTS:
+            t["step", n].append(step_ms(n))
+            t["scan", n].append(_scan_ms(config, clip, n))
+    return {"clip": clip.name, **_medians(t, ("step", "scan"))}

@@ -4,6 +4,8 @@ maps computed by separate calls.
 
 Prints one JSON line. Compare across commits on the same machine; the numpy figure is a plain
 vectorised numpy implementation of the same response map, run in the same process.
+``response_map_rounds_ms``: the fastest, median and slowest of 10 rounds' medians of the n = 8 map
+(how much of ``response_map_ms`` is the shared machine's state at the time).
 
     python experiments/bench_core.py [--reps 200]
 """
@@ -21,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import load_state, median_ms
+from _timing import load_state, median_ms, round_medians_ms
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window
 
@@ -57,6 +59,9 @@ def main():
         Mj, bj = jnp.asarray(M), jnp.asarray(region)
         key = "response_map_ms" if n == 8 else f"response_map_n{n}_ms"
         out[key] = median_ms(f, Mj, bj, reps=args.reps)
+        if n == 8:  # the machine's state: the medians of 10 rounds, fastest to slowest
+            rounds = sorted(round_medians_ms(f, Mj, bj, rounds=10, reps=max(10, args.reps // 4)))
+            out["response_map_rounds_ms"] = [round(v, 4) for v in (rounds[0], float(np.median(rounds)), rounds[-1])]
         ref = numpy_response_map(M, region, win.index, m.weights)
         assert np.array_equal(np.asarray(f(Mj, bj)).reshape(-1), ref), "JAX and numpy response maps differ"
         if n == 8:

@@ -12,12 +12,14 @@ clips of the per-clip mean (DAVIS's way), ``j_frames`` the mean over all scored 
 which tells the mask's quality apart from the tracking's. The generated dough clip (where the tracker
 stays on target) is scored apart.
 Also times the mask against the step: the compiled step with the mask and without it (the
-difference is the mask's cost), and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
+difference is the mask's cost) on the first clip, the whole clip through the scan path with and
+without it on every clip (``--cost-rounds`` interleaved rounds a clip; the share is of all the clips'
+frames together), and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
 the step's mask refined on the host by GrabCut seeded with it (:func:`jwnn.track.mask.grabcut_refine`),
 beside the step mask without it, and the host seconds per frame of the refinement.
 
     python experiments/segmentation.py [--clips DIR] [--only a,b] [--thresholds 0,0.1,0.25,0.5,0.75]
-                                       [--refine grabcut] [--json out.json]
+                                       [--refine grabcut] [--cost-rounds 3] [--json out.json]
 
 Prints a markdown table and one JSON line.
 """
@@ -35,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _timing import mask_cost  # noqa: E402
+from _timing import mask_cost, mask_share_of, scan_mask_cost  # noqa: E402
 from jwnn import metrics  # noqa: E402
 from jwnn.clips import list_clips, load_clip, make_dough_clip
 from jwnn.track import TrackerConfig, track
@@ -49,6 +51,7 @@ DEFAULT_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "clips"
 SEGMENTER_ROWS = (("retina-cell colour mask (mask_cells=0)", {"mask_cells": 0}),
                   ("segmenter 32x32 cells", {"mask_cells": 32}),
                   ("segmenter 64x64 cells", {"mask_cells": 64}),
+                  ("segmenter 96x96 cells", {"mask_cells": 96}),
                   ("segmenter posterior > 0.6", {"mask_posterior": 0.6}),
                   ("segmenter posterior > 0.9", {"mask_posterior": 0.9}))
 
@@ -82,9 +85,13 @@ STEP_MASK = "drasiw step mask (StepOutput.mask)"
 REFINED = "step mask + grabcut"
 
 
-def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: str = "none") -> dict:
+def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: str = "none",
+        cost_rounds: int = 3) -> dict:
     """Track every clip once and score the mask variants; ``clips``: Clip objects or paths;
-    ``refine="grabcut"`` adds the step mask refined by GrabCut (row :data:`REFINED`)."""
+    ``refine="grabcut"`` adds the step mask refined by GrabCut (row :data:`REFINED`). ``timed``: the
+    mask's cost on the first clip (:func:`time_mask`) and, with ``cost_rounds`` > 0, through the scan
+    path on every clip (:func:`_timing.scan_mask_cost`, that many interleaved rounds a clip), summed
+    over the clips' frames (:func:`_timing.mask_share_of`)."""
     rows = SEGMENTER_ROWS if config.mask_cells else ()
     names = ["gt box filled", "drasiw boxes filled"] + [v[0] for v in variants(thresholds)] + [r[0] for r in rows]
     names += [REFINED] if refine != "none" else []
@@ -92,7 +99,7 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: st
     per_clip: dict[str, dict] = {n: {} for n in names}
     frames: dict[str, list] = {n: [] for n in names}
     tracked: dict[str, list] = {n: [] for n in names}
-    timing = {}
+    timing, costs = {}, []
     for c in clips:
         clip = c if not isinstance(c, (str, Path)) else load_clip(c)
         t0 = time.perf_counter()
@@ -123,6 +130,11 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: st
             tracked[name].append(s["j"][1:][on_target])
         if timed and not timing:
             timing = time_mask(res, clip, config)
+        if timed and cost_rounds > 0:
+            costs.append(scan_mask_cost(config, clip, cost_rounds))
+    if costs:
+        timing["over_clips"] = mask_share_of(costs)
+        timing["per_clip"] = costs
     table = {}
     for name in names:
         rows = per_clip[name].values()
@@ -150,6 +162,13 @@ def markdown(out: dict, title: str) -> str:
                   f"{ms('scan')} a frame: the mask costs {100 * t['scan_mask_share']:.1f} % of the fps; one step "
                   f"repeated on frame 1 {ms('step')}: {100 * t['step_mask_share']:.1f} %; host upsampling to frame "
                   f"pixels {t['upsample_s'] * 1e6:.0f} us per frame"]
+        if "over_clips" in t:
+            o = t["over_clips"]
+            lines += ["", f"mask cost over the {o['clips']} clips through the scan path ({o['frames']} frames, "
+                      f"medians of interleaved rounds a clip, summed over the frames): {o['scan_s']:.2f} s with "
+                      f"the mask, {o['scan_without_mask_s']:.2f} s without: the mask costs "
+                      f"{100 * o['scan_mask_share']:.1f} % of the fps (per clip {100 * o['clip_share_min']:.0f} % "
+                      f"to {100 * o['clip_share_max']:.0f} %, mostly noise on short clips)"]
     if out.get("refine_s_per_frame"):
         lines += ["", f"{out['refine']} refinement on the host: {out['refine_s_per_frame'] * 1e3:.1f} ms per frame "
                   "(mean over clips)"]
@@ -167,6 +186,8 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated clip names (default: every clip with masks)")
     ap.add_argument("--refine", choices=track_mask.REFINES, default="none",
                     help="also score the step mask refined on the host (row 'step mask + grabcut')")
+    ap.add_argument("--cost-rounds", type=int, default=3,
+                    help="interleaved rounds a clip of the mask's cost through the scan path (0: the first clip only)")
     ap.add_argument("--json", type=Path, help="also write the full result (per clip) here")
     args = ap.parse_args(argv)
     thresholds = [float(v) for v in args.thresholds.split(",") if v.strip()]
@@ -177,7 +198,7 @@ def main(argv=None):
     if not paths:
         raise SystemExit(f"no clips with masks/ in {args.clips}")
     config = TrackerConfig(mask_source=args.mask_source)
-    out = {"davis": run(paths, thresholds, config, refine=args.refine)}
+    out = {"davis": run(paths, thresholds, config, refine=args.refine, cost_rounds=args.cost_rounds)}
     if args.dough:
         out["dough"] = run([make_dough_clip(seed=0)], thresholds, config, timed=False, refine=args.refine)
     print(markdown(out["davis"], "DAVIS clips in " + str(args.clips)))
