@@ -38,13 +38,28 @@ def inverse_cells(mapping: Mapping) -> np.ndarray:
     return inv
 
 
+def back_project(values, mapping: Mapping) -> jax.Array:
+    """``[S]``: for every retina cell the sum of ``values [N * n]`` (one per tuple slot, flat
+    ``j * n + k``) over the slots that read it (:func:`inverse_cells`; 0 where none does).
+
+    One gather of a slot per cell, then the few cells read by more slots (where ``wrap`` repeats a
+    cell: 4 of 4900 on a 70 x 70 retina at n = 8) add the others' values: the same sums as a gather
+    of all ``[S, D]`` entries summed over ``D``, at half the reads."""
+    inv = inverse_cells(mapping)
+    flat = jnp.concatenate([values.reshape(-1), jnp.zeros((1,), values.dtype)])
+    out = flat[jnp.asarray(inv[:, 0])]
+    more = inv[:, 1:] < values.size  # [S, D - 1] the other slots of the cells read more than once
+    if more.any():
+        cells = np.nonzero(more)[0]
+        out = out.at[jnp.asarray(cells.astype(np.int32))].add(flat[jnp.asarray(inv[:, 1:][more])])
+    return out
+
+
 def mental_image(counters, mapping: Mapping) -> jax.Array:
     """Raw mental image in the retina's shape (float32)."""
     table = jnp.asarray(address_bits(mapping.n, mapping.weights))  # [2**n, n]
     votes = counters.astype(jnp.float32) @ table  # [N, n] votes of every tuple slot
-    votes = jnp.concatenate([votes.reshape(-1), jnp.zeros((1,), jnp.float32)])
-    mi = votes[jnp.asarray(inverse_cells(mapping))].sum(-1)  # [S]
-    return mi.reshape(mapping.shape)
+    return back_project(votes, mapping).reshape(mapping.shape)
 
 
 def support_image(votes, mapping: Mapping) -> jax.Array:
@@ -55,10 +70,9 @@ def support_image(votes, mapping: Mapping) -> jax.Array:
     happens to hold. Cells no slot reads get 0.
     """
     n = mapping.n
-    inv = jnp.asarray(inverse_cells(mapping))  # [S, D]
-    per_slot = jnp.concatenate([jnp.repeat(votes.astype(jnp.float32), n), jnp.zeros((1,), jnp.float32)])
-    read = jnp.concatenate([jnp.ones((votes.shape[0] * n,), jnp.float32), jnp.zeros((1,), jnp.float32)])
-    total, count = per_slot[inv].sum(-1).reshape(mapping.shape), read[inv].sum(-1).reshape(mapping.shape)
+    total = back_project(jnp.repeat(votes.astype(jnp.float32), n), mapping).reshape(mapping.shape)
+    cells = mapping.cells.reshape(-1)  # the slots reading each cell: a constant of the mapping
+    count = np.bincount(cells[cells < mapping.size], minlength=mapping.size).astype(np.float32).reshape(mapping.shape)
     if len(mapping.shape) == 3:  # bit planes of one cell together
         total, count = total.sum(-1), count.sum(-1)
     return jnp.where(count > 0, total / jnp.maximum(count, 1.0), 0.0)

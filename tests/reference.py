@@ -128,6 +128,28 @@ def ref_mental_image(M: np.ndarray, cells, size: int, msb=True) -> np.ndarray:
     return mi
 
 
+def ref_back_project(values: np.ndarray, cells, size: int) -> np.ndarray:
+    """For every retina cell the sum of ``values [N * n]`` (flat ``j * n + k``) over the slots reading it."""
+    out = np.zeros(size, np.float64)
+    n = len(cells[0])
+    for j, row in enumerate(cells):
+        for k, c in enumerate(row):
+            if c >= 0:
+                out[c] += values[j * n + k]
+    return out
+
+
+def ref_support_image(votes: np.ndarray, cells, shape) -> np.ndarray:
+    """``[h, w]`` mean vote of the slots reading each cell (bit planes together), 0 where none does."""
+    size = int(np.prod(shape))
+    n = len(cells[0])
+    total = ref_back_project(np.repeat(np.asarray(votes, np.float64), n), cells, size).reshape(shape)
+    count = ref_back_project(np.ones(len(cells) * n), cells, size).reshape(shape)
+    if len(shape) == 3:
+        total, count = total.sum(-1), count.sum(-1)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
+
+
 def ref_centre_of_mass(img: np.ndarray):
     h, w = img.shape
     tot = img.sum()

@@ -7,9 +7,9 @@ from hypothesis import given, settings, strategies as st
 
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window, region_shape_for, window_index
-from reference import (ref_address, ref_addresses, ref_bit_table, ref_bleach, ref_centre_of_mass, ref_forget,
-                       ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_regions_counts, ref_response,
-                       ref_response_map, ref_train)
+from reference import (ref_address, ref_addresses, ref_back_project, ref_bit_table, ref_bleach, ref_centre_of_mass,
+                       ref_forget, ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_regions_counts, ref_response,
+                       ref_response_map, ref_support_image, ref_train)
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -342,6 +342,23 @@ def test_bleach_separates_tied_classes():
 
 
 # -- mental image ---------------------------------------------------------------------------
+@FAST
+@given(shape=st.sampled_from([(5, 4), (3, 3, 2), (7,)]), n=st.integers(1, 6), seed=st.integers(0, 99),
+       completion=st.sampled_from(["wrap", "pad0"]), data=st.data())
+def test_back_project_and_support_match_reference(shape, n, seed, completion, data):
+    m = make_mapping(shape, n, seed, completion)
+    size = int(np.prod(shape))
+    vals = np.array(data.draw(st.lists(st.floats(-4, 4, width=32), min_size=m.num_rams * n, max_size=m.num_rams * n)),
+                    np.float32)
+    got = np.asarray(mental.back_project(jnp.asarray(vals), m))
+    assert got.shape == (size,)
+    assert np.allclose(got, ref_back_project(vals, cells_as_ref(m), size), atol=1e-5)
+    votes = vals[:m.num_rams]
+    sup = np.asarray(mental.support_image(jnp.asarray(votes), m))
+    want = ref_support_image(votes, cells_as_ref(m), shape)
+    assert sup.shape == want.shape and np.allclose(sup, want, atol=1e-5)
+
+
 @FAST
 @given(data=st.data(), n=st.integers(1, 7), completion=st.sampled_from(["wrap", "pad0"]), msb=st.booleans())
 def test_mental_image_matches_reference(data, n, completion, msb):
