@@ -84,8 +84,7 @@ def run_configs(configs: dict[str, TrackerConfig], clips_dir: Path = DEFAULT_CLI
             continue
         try:
             clip = load()
-            frames = clip.load_all() if hasattr(clip, "load_all") else None
-            clip = dataclasses.replace(clip, name=clip_name, **({"frames": frames} if frames is not None else {}))
+            clip = dataclasses.replace(clip, name=clip_name, frames=clip.load_all())  # decoded once for every config
         except Exception as e:  # a clip that cannot be read fails every config, the rest go on
             for name, _, tracker in todo:
                 out[name][clip_name] = runner.write_failure(store, tracker, clip_name, e, hashes[tracker])

@@ -39,7 +39,8 @@ def load_state() -> dict:
 MASK_OUTPUTS = {"with": ("mi_centre", "mask"), "without": ("mi_centre",)}  # what the harness asks for, less the mask
 
 
-def _in_memory(clip):
+def in_memory(clip):
+    """``clip`` with its frames decoded into one array (what the scan path takes), or itself when they are."""
     import dataclasses
 
     from jwnn.track import engine  # the benchmarks import jwnn after setting up the path
@@ -65,7 +66,7 @@ def _medians(t: dict, kinds) -> dict:
 def scan_mask_cost(config, clip, rounds: int = 3) -> dict:
     """The mask's cost through the scan path alone (``scan_*`` of :func:`mask_cost`), with the frames
     stepped (``frames``: T - 1), so that clips sum by their frames (:func:`mask_share_of`)."""
-    clip = _in_memory(clip)
+    clip = in_memory(clip)
     for name in MASK_OUTPUTS:
         _scan_ms(config, clip, name)  # compiled before the rounds
     t = {("scan", n): [] for n in MASK_OUTPUTS}
@@ -98,7 +99,7 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
     ``*_share`` is the mask's part of the time with it: ``1 - without / with`` (the fps it costs)."""
     from jwnn.track import start
 
-    clip = _in_memory(clip)
+    clip = in_memory(clip)
     frame = jax.device_put(clip.frame(1))
     calls = {}
     for name, outputs in MASK_OUTPUTS.items():

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import load_state, mask_cost, median_ms
+from _timing import in_memory, load_state, mask_cost, median_ms
 from jwnn.clips import load_clip
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
@@ -83,8 +83,7 @@ def main():
     ap.add_argument("--real", type=Path, default=REAL_CLIP,
                     help="a real clip also timed with the default (skipped when it is not there)")
     args = ap.parse_args()
-    lazy = make_dough_clip(seed=0)
-    clip = Clip(lazy.name, lazy.load_all(), lazy.boxes, lazy.valid)  # in memory: the scan path can take it
+    clip = in_memory(make_dough_clip(seed=0))  # the scan path takes it
     paper = TrackerConfig.paper()
     box70 = np.array([clip.first_box[0], clip.first_box[1], 70.0, 70.0])  # the paper's 70 x 70 retina
     default = TrackerConfig()
@@ -96,8 +95,7 @@ def main():
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
     out["default_mask"] = mask_cost(default, clip)  # the object mask's share of the default's time
     if args.real.exists():  # a real clip beside the built-in one: bigger frames
-        real = load_clip(args.real)
-        real = Clip(real.name, real.load_all(), real.boxes, real.valid)
+        real = in_memory(load_clip(args.real))
         out["default_real"] = {"clip": real.name, **bench(default, real, real.first_box,
                                                           default.retina_for(real.first_box[2:]), args.reps,
                                                           args.repeats)}

@@ -27,7 +27,6 @@ gain over the retina-cell mask, the RGB histogram and the threshold 0.8 a little
 from __future__ import annotations
 
 import functools
-from functools import lru_cache
 from typing import NamedTuple
 
 import jax
@@ -87,7 +86,7 @@ def n_bins() -> int:
     return BINS[0] * BINS[1] * BINS[2] + (RGB_LEVELS**3 if RGB_LEVELS else 0)
 
 
-@lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=4)
 def _hsv_table(bins: tuple, bits: int) -> np.ndarray:
     """``[2**(3 bits)]`` int16: the HSV bin (:func:`jwnn.encode.gregor.hsv_bins`) of the centre of
     every quantised RGB colour, indexed ``(r << 2 bits) | (g << bits) | b``."""
@@ -186,8 +185,8 @@ def _ring(frame, pos, size, frame_hw, cells):
     cells = min(max(grid_of(cells)), RING_CELLS)
     key, inside = _grid_key(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
     u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
-    out_y, out_x = (u < 0) | (u >= 1), (u < 0) | (u >= 1)
-    return bins_of_key(key), inside & (out_y[:, None] | out_x[None, :])
+    out = (u < 0) | (u >= 1)  # the same on both axes: the grid is square
+    return bins_of_key(key), inside & (out[:, None] | out[None, :])
 
 
 def init(frame, pos, size, frame_hw, cells) -> SegModel:
