@@ -10,6 +10,7 @@ from hypothesis.extra.numpy import arrays
 from jwnn import metrics as M
 from jwnn.clips import make_dough_clip
 from jwnn.track import TrackerConfig, mask as MK, segment as SG, track
+from jwnn.track.sampling import sample_pixels
 import reference as ref
 
 K = SG.n_bins()
@@ -36,6 +37,24 @@ def test_grid_sample_equals_the_reference(case, cells, samples):
     want, want_in = ref.ref_grid_sample(frame, np.float32(pos), np.float32(size), hw, cells, samples)
     np.testing.assert_allclose(np.asarray(got), want, atol=1e-4)
     assert np.array_equal(np.asarray(inside), want_in)
+
+
+@settings(max_examples=40, deadline=None)
+@given(grid_cases(), st.sampled_from([1, 2]), st.integers(0, 2**31 - 1))
+def test_reading_some_cells_reads_the_full_grids_pixels(case, samples, seed):
+    """``sample_pixels`` with ``rows`` / ``cols`` gives exactly those cells of the full read (the
+    segmenter's ring reads only the cells outside the box this way)."""
+    frame, pos, size, hw = case
+    rng = np.random.default_rng(seed)
+    cells = 6
+    rows, cols = (np.sort(rng.choice(cells, int(rng.integers(1, cells + 1)), replace=False)) for _ in range(2))
+    args = (jnp.asarray(frame), jnp.asarray(pos, jnp.float32), jnp.asarray(size, jnp.float32) / cells,
+            jnp.asarray(hw, jnp.float32), (cells, cells), 0, samples)
+    full, inside = (np.asarray(a) for a in sample_pixels(*args))
+    part, part_in = (np.asarray(a) for a in sample_pixels(*args, rows, cols))
+    ys = (rows[:, None] * samples + np.arange(samples)).reshape(-1)
+    xs = (cols[:, None] * samples + np.arange(samples)).reshape(-1)
+    assert np.array_equal(part, full[ys][:, xs]) and np.array_equal(part_in, inside[rows][:, cols])
 
 
 @settings(max_examples=40, deadline=None)

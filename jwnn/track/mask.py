@@ -91,10 +91,15 @@ def unpack_bits(words, w: int) -> jax.Array:
 
 def open_close_words(words, w: int) -> jax.Array:
     """:func:`open_close` of a mask of width ``w`` packed by :func:`pack_bits`, packed."""
-    valid = pack_bits(jnp.ones((1, w), bool))[0]  # [q] the bits that are cells (the rest: outside)
-    erode = lambda x: _packed_window(x | ~valid, 3, jnp.bitwise_and, True)  # outside is on for an erosion
-    dilate5 = lambda x: _packed_window(x & valid, 5, jnp.bitwise_or, False)  # and off for a dilation
-    return erode(dilate5(erode(words))) & valid
+    q = words.shape[1]
+    if w == 32 * q:  # every bit is a cell: nothing to mask
+        cells = outside_on = lambda x: x
+    else:  # [q] the bits that are cells (the rest: outside), a constant: XLA computed it on every call
+        valid = jnp.asarray(np.packbits(np.arange(32 * q) < w, bitorder="little").view("<u4").astype(np.uint32))
+        cells, outside_on = (lambda x: x & valid), (lambda x: x | ~valid)
+    erode = lambda x: _packed_window(outside_on(x), 3, jnp.bitwise_and, True)  # outside is on for an erosion
+    dilate5 = lambda x: _packed_window(cells(x), 5, jnp.bitwise_or, False)  # and off for a dilation
+    return cells(erode(dilate5(erode(words))))
 
 
 def open_close(m) -> jax.Array:

@@ -3,29 +3,32 @@ segmenter's grid share."""
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["sample_pixels", "sample_region"]
 
 
-def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples):
+def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, rows=None, cols=None):
     """The nearest-pixel reads of :func:`sample_region`, in the frame's dtype: ``[Hr * s, Wr * s, 3]``
     (``s = samples`` reads per cell side, at the sub-cell centres, clamped to the frame) and the
-    ``[Hr, Wr]`` inside-mask of the cells."""
+    ``[Hr, Wr]`` inside-mask of the cells. ``rows`` / ``cols`` (static cell indices, default all):
+    only those cells' reads, ``[len(rows) * s, len(cols) * s, 3]``, the same pixels as the full
+    region's."""
     hr, wr = region_cells
     s = samples
     sub = (jnp.arange(s, dtype=jnp.float32) + 0.5) / s  # [s]
 
-    def axis(n, start, c, limit, size):
-        u = jnp.arange(n, dtype=jnp.float32)
+    def axis(n, start, c, limit, size, which):
+        u = jnp.arange(n, dtype=jnp.float32) if which is None else jnp.asarray(np.asarray(which, np.float32))
         coord = start + ((u[:, None] - margin) + sub[None, :]) * c  # [n, s]
         idx = jnp.clip(jnp.floor(coord), 0, size - 1).astype(jnp.int32).reshape(-1)
         centre = start + (u - margin + 0.5) * c  # [n]
         return idx, (centre >= 0) & (centre < limit)
 
-    iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0])
-    ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1])
-    rows = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
-    return jnp.take(rows, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
+    iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0], rows)
+    ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1], cols)
+    lines = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
+    return jnp.take(lines, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
 
 
 def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):

@@ -161,32 +161,51 @@ def densities_of(parts, k: int):
     return counts / jnp.maximum(counts.sum(1, keepdims=True), 1.0)
 
 
-def _grid_key(frame, pos, size, frame_hw, cells, samples: int):
-    """The colour keys ``[gh, gw]`` (:func:`colour_key`) of :func:`grid_sample` and its inside-mask.
-    On a uint8 frame with ``samples**2`` a power of two, the keys come from the integer sums of each
-    cell's reads: the same keys as from the float means, and XLA's CPU float conversions and reduces
-    were a third of the mask's time."""
+def _grid_key(frame, pos, size, frame_hw, cells, samples: int, rows=None, cols=None):
+    """The colour keys ``[gh, gw]`` (:func:`colour_key`) of :func:`grid_sample` and its inside-mask
+    (``rows`` / ``cols``: only those cells, static indices; default all). On a uint8 frame with
+    ``samples**2`` a power of two, the keys come from the integer sums of each cell's reads: the same
+    keys as from the float means, and XLA's CPU float conversions and reduces were a third of the
+    mask's time."""
+    gh, gw = grid_of(cells)
     if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
-        gh, gw = grid_of(cells)
         pix, inside = sample_pixels(frame, pos, size / jnp.asarray((gh, gw), jnp.float32), frame_hw, (gh, gw), 0,
-                                    samples)
+                                    samples, rows, cols)
         if samples > 1:
-            pix = pix.reshape(gh, samples, gw, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
+            h, w = inside.shape
+            pix = pix.reshape(h, samples, w, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
         return colour_key(pix, samples * samples), inside
     region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples)
-    return colour_key(region), inside
+    ys = slice(None) if rows is None else np.asarray(rows)
+    xs = slice(None) if cols is None else np.asarray(cols)
+    return colour_key(region[ys][:, xs]), inside[ys][:, xs]
+
+
+@functools.lru_cache(maxsize=8)
+def _ring_cells(cells: int) -> tuple:
+    """The cells of a ``cells x cells`` grid over the grown box that lie outside the box, as two
+    blocks of (rows, columns): the rows above and below the box (every column), and the box's rows
+    (the columns left and right of it). Static indices."""
+    u = (np.arange(cells, dtype=np.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
+    out = (u < 0) | (u >= 1)  # the same on both axes: the grid is square
+    outer, inner = np.nonzero(out)[0], np.nonzero(~out)[0]
+    return tuple((r, c) for r, c in ((outer, np.arange(cells)), (inner, outer)) if r.size and c.size)
 
 
 def _ring(frame, pos, size, frame_hw, cells):
-    """The bins ``[c, c, C]`` of the box grown ``RING`` times (``c = min(the grid's long side,
-    RING_CELLS)``) and which of its cells are surroundings ``[c, c]`` (inside the frame, outside the
-    box)."""
+    """The bins ``[M, C]`` of the surroundings' cells of the box grown ``RING`` times, on a grid of
+    ``c = min(the grid's long side, RING_CELLS)`` cells a side less the cells over the box, and which
+    of them are inside the frame ``[M]``. Only those cells are read (a quarter of the grid is the
+    box at ``RING = 2``)."""
     grown = size * RING
     cells = min(max(grid_of(cells)), RING_CELLS)
-    key, inside = _grid_key(frame, pos - (grown - size) / 2, grown, frame_hw, cells, RING_SAMPLES)
-    u = (jnp.arange(cells, dtype=jnp.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
-    out = (u < 0) | (u >= 1)  # the same on both axes: the grid is square
-    return bins_of_key(key), inside & (out[:, None] | out[None, :])
+    start = pos - (grown - size) / 2
+    parts = [_grid_key(frame, start, grown, frame_hw, cells, RING_SAMPLES, r, c) for r, c in _ring_cells(cells)]
+    if not parts:  # RING <= 1: no surroundings
+        return jnp.zeros((0, 2 if RGB_LEVELS else 1), jnp.int32), jnp.zeros((0,), bool)
+    key = jnp.concatenate([k.reshape(-1) for k, _ in parts])
+    inside = jnp.concatenate([i.reshape(-1) for _, i in parts])
+    return bins_of_key(key), inside
 
 
 def init(frame, pos, size, frame_hw, cells) -> SegModel:
