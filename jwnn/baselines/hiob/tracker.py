@@ -194,6 +194,51 @@ class HiobTracker:
         self.timings[stage] += t1 - t0
         return t1
 
+    def _begin_init(self, frame, box):
+        """Check the first frame and box, reset the counters: ``(frame, box, start time)``."""
+        frame = check_frame(frame)
+        box = as_box(box)
+        check_box_in_frame(box, frame.shape)
+        self.timings = {k: 0.0 for k in self.stages}
+        self.frames = 0
+        return frame, box, time.perf_counter()
+
+    def _end_init(self, box, t0: float, **record) -> None:
+        """Frame 0 done: the box, the first history record (``record`` added to it), the init time."""
+        self._box = box
+        self._t = 0
+        self._last_update = 0
+        self.conf, self.updated = 1.0, True
+        self.history = [dict(t=0, conf=1.0, updated=True, lost=False, kept=False, **record)]
+        self._tick("init", t0)
+        self.frames += 1
+
+    def _begin_update(self, frame):
+        """Check the frame (and that ``init`` ran), next time step: ``(frame, start time)``."""
+        if not hasattr(self, "_box"):
+            raise RuntimeError(f"{type(self).__name__}.update called before init")
+        frame = check_frame(frame)
+        self._t += 1
+        return frame, time.perf_counter()
+
+    def _pursue(self, mask, roi):
+        """HIOB's candidate search on ``mask`` around the current box: ``(result, box, conf)``."""
+        cfg = self.config
+        res = pursue_jit(jax.random.fold_in(self._k_pursue, self._t), mask,
+                         jnp.asarray(self._box, jnp.float32), jnp.asarray(roi, jnp.float32),
+                         n=cfg.n_candidates, sigma=cfg.jitter, lower=cfg.lower, min_conf=cfg.min_conf,
+                         lost_factor=cfg.lost_factor, lost_spread=cfg.lost_spread)
+        return res, np.asarray(res.box, np.float64), float(res.conf)
+
+    def _end_update(self, box, conf: float, updated: bool, res, **record) -> np.ndarray:
+        """Frame done: keep the box, append its history record (``record`` added to it)."""
+        self._box = box
+        self.conf, self.updated = conf, updated
+        self.history.append(dict(t=self._t, conf=conf, updated=updated, lost=bool(res.lost), kept=bool(res.kept),
+                                 **record))
+        self.frames += 1
+        return box.copy()
+
     def settings(self) -> dict:
         """The settings of this tracker (config, strategy, seed), for reports."""
         d = asdict(self.config)
@@ -202,13 +247,8 @@ class HiobTracker:
 
     # -- interface --
     def init(self, frame: np.ndarray, box) -> None:
-        frame = check_frame(frame)
-        box = as_box(box)
-        check_box_in_frame(box, frame.shape)
+        frame, box, t0 = self._begin_init(frame, box)
         cfg = self.config
-        self.timings = {k: 0.0 for k in STAGES}
-        self.frames = 0
-        t0 = time.perf_counter()
         vgg = self._vgg_params()
         key = jax.random.key(self.seed, impl=PRNG_IMPL)
         k4, k5, k_net, self._k_pursue = jax.random.split(key, 4)
@@ -242,23 +282,12 @@ class HiobTracker:
         self._xs, self._ts, self._valid = _push(xs, ts, valid, x, target, 0)
         jax.block_until_ready(self._xs)
         self._pushed = 0
-        self._box = box
-        self._t = 0
-        self._last_update = 0
-        self.conf, self.updated = 1.0, True
-        self.history = [dict(t=0, conf=1.0, updated=True, lost=False, kept=False,
-                             init_steps=int(steps), init_loss=float(loss))]
-        self._tick("init", t0)
-        self.frames += 1
+        self._end_init(box, t0, init_steps=int(steps), init_loss=float(loss))
 
     def update(self, frame: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "_box"):
-            raise RuntimeError("HiobTracker.update called before init")
-        frame = check_frame(frame)
+        frame, t0 = self._begin_update(frame)
         cfg = self.config
         m = cfg.m
-        self._t += 1
-        t0 = time.perf_counter()
         roi = roi_square(self._box, frame.shape, cfg.roi_scale)
         sroi = crop_resize(frame, roi, cfg.s)
         t0 = self._tick("roi", t0)
@@ -266,13 +295,7 @@ class HiobTracker:
         t0 = self._tick("vgg", t0)
         mask = jax.block_until_ready(_forward(self._params, x[None])[0])
         t0 = self._tick("ocnn", t0)
-        roi_f = jnp.asarray(roi, jnp.float32)
-        res = pursue_jit(jax.random.fold_in(self._k_pursue, self._t), mask,
-                      jnp.asarray(self._box, jnp.float32), roi_f,
-                      n=cfg.n_candidates, sigma=cfg.jitter, lower=cfg.lower, min_conf=cfg.min_conf,
-                      lost_factor=cfg.lost_factor, lost_spread=cfg.lost_spread)
-        box = np.asarray(res.box, np.float64)
-        conf = float(res.conf)
+        res, box, conf = self._pursue(mask, roi)
         t0 = self._tick("candidates", t0)
 
         updated = self.rule.fires(conf, self._t - self._last_update)
@@ -287,12 +310,7 @@ class HiobTracker:
             loss = float(loss)
             self._last_update = self._t
             self._tick("train", t0)
-        self._box = box
-        self.conf, self.updated = conf, updated
-        self.history.append(dict(t=self._t, conf=conf, updated=updated, lost=bool(res.lost),
-                                 kept=bool(res.kept), loss=loss))
-        self.frames += 1
-        return box.copy()
+        return self._end_update(box, conf, updated, res, loss=loss)
 
     def predict_mask(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The online CNN's mask ``[m, m]`` on ``frame`` around the current box, and the ROI used."""

@@ -13,7 +13,6 @@ frame (rate 1). No SGD after that. Every random choice comes from the master ``s
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional, Union
@@ -22,13 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn.interface import as_box, check_box_in_frame, check_frame
+from jwnn.interface import check_frame
 from jwnn.track import memory
 
 from . import backbones, wnn
 from .roi import crop_resize, frame_to_grid, roi_square
 from .strategies import UpdateRule
-from .tracker import PRNG_IMPL, HiobTracker, pursue_jit, select_jit, target_jit
+from .tracker import PRNG_IMPL, HiobTracker, select_jit, target_jit
 from .vgg import VggParams
 
 
@@ -145,13 +144,8 @@ class HiobWnnTracker(HiobTracker):
         return roi, backbones.features(cfg.backbone, self._vgg, crop_resize(frame, roi, cfg.s))
 
     def init(self, frame: np.ndarray, box) -> None:
-        frame = check_frame(frame)
-        box = as_box(box)
-        check_box_in_frame(box, frame.shape)
+        frame, box, t0 = self._begin_init(frame, box)
         cfg = self.config
-        self.timings = {k: 0.0 for k in STAGES}
-        self.frames = 0
-        t0 = time.perf_counter()
         self._vgg = self._vgg_params()
         key = jax.random.key(self.seed, impl=PRNG_IMPL)
         k_sel, self._k_pursue = jax.random.split(key)
@@ -170,13 +164,7 @@ class HiobWnnTracker(HiobTracker):
         seed = int(jax.random.randint(jax.random.fold_in(key, 7), (), 0, 2**31 - 1))
         _, first, self._step, self._learn = head_functions(m, x.shape[-1] * cfg.levels, cfg.patch, cfg.n, seed)
         self._mem = jax.block_until_ready(first(x, self._thr, box_grid, cfg.margin))
-        self._box = box
-        self._t = 0
-        self._last_update = 0
-        self.conf, self.updated = 1.0, True
-        self.history = [dict(t=0, conf=1.0, updated=True, lost=False, kept=False)]
-        self._tick("init", t0)
-        self.frames += 1
+        self._end_init(box, t0)
 
     def response_mask(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The head's mask ``[m, m]`` on ``frame`` around the current box, and the ROI used."""
@@ -186,12 +174,8 @@ class HiobWnnTracker(HiobTracker):
         return np.asarray(self._step(self._mem, x, self._thr, cfg.eps, cfg.clip, cfg.mask_scale)[1]), roi
 
     def update(self, frame: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "_box"):
-            raise RuntimeError("HiobWnnTracker.update called before init")
-        frame = check_frame(frame)
+        frame, t0 = self._begin_update(frame)
         cfg = self.config
-        self._t += 1
-        t0 = time.perf_counter()
         roi = roi_square(self._box, frame.shape, cfg.roi_scale)
         sroi = crop_resize(frame, roi, cfg.s)
         t0 = self._tick("roi", t0)
@@ -202,12 +186,7 @@ class HiobWnnTracker(HiobTracker):
         mask = jax.block_until_ready(mask)
         t0 = self._tick("head", t0)
         m = mask.shape[0]
-        res = pursue_jit(jax.random.fold_in(self._k_pursue, self._t), mask,
-                      jnp.asarray(self._box, jnp.float32), jnp.asarray(roi, jnp.float32),
-                      n=cfg.n_candidates, sigma=cfg.jitter, lower=cfg.lower, min_conf=cfg.min_conf,
-                      lost_factor=cfg.lost_factor, lost_spread=cfg.lost_spread)
-        box = np.asarray(res.box, np.float64)
-        conf = float(res.conf)
+        res, box, conf = self._pursue(mask, roi)
         t0 = self._tick("candidates", t0)
         updated = self.rule.fires(conf, self._t - self._last_update)
         if updated:
@@ -216,11 +195,7 @@ class HiobWnnTracker(HiobTracker):
                                                           cfg.surround_rate))
             self._last_update = self._t
             self._tick("learn", t0)
-        self._box = box
-        self.conf, self.updated = conf, updated
-        self.history.append(dict(t=self._t, conf=conf, updated=updated, lost=bool(res.lost), kept=bool(res.kept)))
-        self.frames += 1
-        return box.copy()
+        return self._end_update(box, conf, updated, res)
 
 
 # name -> keywords. Learning is one counting step, so every frame updates (HIOB's "full" rule) at a
