@@ -18,7 +18,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np
 
 from _levers import DEFAULT_CLIPS, DOUGH, KEYS, REPO, code_version, means, run_configs
 from jwnn.track import TrackerConfig

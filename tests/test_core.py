@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window, region_shape_for, window_index
-from reference import (ref_address, ref_addresses, ref_back_project, ref_bit_table, ref_bleach, ref_centre_of_mass,
+from reference import (ref_addresses, ref_back_project, ref_bit_table, ref_bleach, ref_centre_of_mass,
                        ref_forget, ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_regions_counts, ref_response,
                        ref_response_map, ref_support_image, ref_train)
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from jwnn.baselines.hiob.online import (OcnnParams, lax_conv, conv_same, gaussian_target,
+from jwnn.baselines.hiob.online import (lax_conv, conv_same, gaussian_target,
                                         init_ocnn, make_trainer, mse)
 from jwnn.baselines.hiob.selection import SelParams, select_channels, significance
 

@@ -1,6 +1,5 @@
 """The weightless head on CNN features (hiob-wnn): binarisation, addresses and memories against numpy
 references, a synthetic target followed with a tiny random VGG, the backbones, the registry wiring."""
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

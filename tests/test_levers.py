@@ -1,7 +1,6 @@
 """The default tracker's kernels against plain numpy references (hypothesis): the address map and
 table lookups of the two-class score, the two memories, the multi filter's codes, the probes'
 resampling of a scaled box, and the tile lattice of the scan."""
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

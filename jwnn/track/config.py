@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from jwnn.encode import make_filter
 from jwnn.mapping import COMPLETIONS, check_tuple_size
