@@ -145,7 +145,6 @@ def devices_check(args) -> dict:
     """Run in a subprocess with 4 fake CPU devices: 4 devices vs 1, identical?"""
     import jax
 
-
     config, clips, grid = setup(args)
     four, fps4, g4 = batch_run(clips, config, grid)
     one, fps1, _ = batch_run(clips, config, grid, devices=jax.devices()[:1])
