@@ -15,6 +15,7 @@ from jwnn.clips import (
     load_otb,
     load_video,
     read_boxes,
+    save_clip,
 )
 from jwnn.errors import FrameError, NeedsBoxError
 
@@ -366,3 +367,24 @@ def test_cut_frames_are_detected_and_can_be_skipped(tmp_path):
 
     assert image_damage(whole) is None and image_damage(whole + b"\0\0") is None
     assert "truncated JPEG" in image_damage(whole[:-2])
+
+
+def test_save_clip_writes_what_load_clip_reads_back(tmp_path):
+    from jwnn.clips import make_dough_clip
+
+    clip = make_dough_clip(seed=2, n_frames=24, size=(96, 64), dough_size=24)
+    valid = clip.valid.copy()
+    valid[5] = False  # a frame without truth comes back without truth
+    clip = Clip(clip.name, clip.frames, clip.boxes, valid, 25.0, clip.masks)
+    back = load_clip(save_clip(clip, tmp_path / "c"))
+    assert len(back) == len(clip) and back.fps == 25.0 and back.name == "c"
+    assert all(np.array_equal(back.frame(i), clip.frame(i)) for i in range(len(clip)))  # png: bit for bit
+    assert all(np.array_equal(back.mask(i), clip.mask(i)) for i in range(len(clip)))
+    assert np.array_equal(back.valid, valid)
+    np.testing.assert_allclose(back.boxes[valid], clip.boxes[valid], atol=1e-4)
+    with pytest.raises(ClipError, match="not an empty folder"):
+        save_clip(clip, tmp_path / "c")  # nothing a user made is overwritten
+    again = load_clip(save_clip(clip, tmp_path / "c", ext="jpg", overwrite=True))
+    assert len(again) == len(clip) and again.frames.paths[0].suffix == ".jpg"  # no png frame left behind
+    with pytest.raises(ValueError, match="frame extension"):
+        save_clip(clip, tmp_path / "d", ext=".txt")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from jwnn.clips import make_dough_clip
+from jwnn.clips import make_dough_clip, save_clip
 from jwnn.evaluate import batch, runner, sweep
 from jwnn.settings import parse_grid
 from jwnn.track import TrackerConfig
@@ -172,16 +172,10 @@ def free_port():
 
 
 def test_two_processes_split_and_gather(tmp_path):
-    import cv2
-
     clips = small_clips()[:3]
     root = tmp_path / "clips"
     for c in clips:
-        d = root / c.name
-        (d / "img").mkdir(parents=True)
-        for i in range(len(c)):
-            cv2.imwrite(str(d / "img" / f"{i + 1:04d}.png"), cv2.cvtColor(c.frame(i), cv2.COLOR_RGB2BGR))
-        np.savetxt(d / "groundtruth_rect.txt", c.boxes, delimiter=",", fmt="%.4f")
+        save_clip(c, root / c.name)
     out = tmp_path / "out"
     port = free_port()
     cfg = json.dumps(SMALL.to_dict())

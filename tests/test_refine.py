@@ -91,16 +91,10 @@ def test_cli_track_mask_refine_grabcut_writes_refined_masks_and_their_j_f(tmp_pa
     import json
 
     from jwnn import cli, metrics
-    from jwnn.clips import load_clip, make_dough_clip
+    from jwnn.clips import load_clip, make_dough_clip, save_clip
 
     clip = make_dough_clip(seed=1, n_frames=24, size=(160, 120), dough_size=40)
-    d = tmp_path / "clip"
-    (d / "img").mkdir(parents=True)
-    (d / "masks").mkdir()
-    for i in range(len(clip)):
-        cv2.imwrite(str(d / "img" / f"{i:05d}.jpg"), cv2.cvtColor(clip.frame(i), cv2.COLOR_RGB2BGR))
-        cv2.imwrite(str(d / "masks" / f"{i:05d}.png"), clip.mask(i).astype(np.uint8) * 255)
-    np.savetxt(d / "groundtruth_rect.txt", clip.boxes, delimiter=",", fmt="%.0f")
+    d = save_clip(clip, tmp_path / "clip", ext=".jpg")
     out = tmp_path / "out"
     args = ["track", str(d), "--out", str(out), "--quiet", "--no-video", "--mask-refine", "grabcut",
             "--set", "radius=3", "max_cells=16", "n=4"]

@@ -8,7 +8,7 @@ import pytest
 
 import reference as ref
 from jwnn import metrics
-from jwnn.clips import make_dough_clip
+from jwnn.clips import make_dough_clip, save_clip
 from jwnn.evaluate import adapters, batch, report, runner
 from jwnn.evaluate.adapters import ReplayTracker
 from jwnn.track import TrackerConfig, track
@@ -108,13 +108,7 @@ def test_cli_track_writes_masks_and_j_f(tmp_path):
     from jwnn import cli
 
     clip = make_dough_clip(seed=1, n_frames=24, size=(160, 120), dough_size=40)
-    d = tmp_path / "clip"
-    (d / "img").mkdir(parents=True)
-    (d / "masks").mkdir()
-    for i in range(len(clip)):
-        cv2.imwrite(str(d / "img" / f"{i:05d}.jpg"), cv2.cvtColor(clip.frame(i), cv2.COLOR_RGB2BGR))
-        cv2.imwrite(str(d / "masks" / f"{i:05d}.png"), clip.mask(i).astype(np.uint8) * 255)
-    np.savetxt(d / "groundtruth_rect.txt", clip.boxes, delimiter=",", fmt="%.0f")
+    d = save_clip(clip, tmp_path / "clip", ext=".jpg")
     out = tmp_path / "out"
     args = ["track", str(d), "--out", str(out), "--quiet", "--set", "radius=3", "max_cells=16", "n=4"]
     assert cli.main(args) == 0

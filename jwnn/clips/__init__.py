@@ -10,6 +10,7 @@ from jwnn.clips.loaders import (
     load_video,
     read_boxes,
     read_fps,
+    save_clip,
 )
 from jwnn.clips.synthetic import DEFAULT_PHASES, PHASE_NAMES, make_dough_clip
 
@@ -24,6 +25,7 @@ __all__ = [
     "read_boxes",
     "read_fps",
     "load_otb",
+    "save_clip",
     "load_frames",
     "load_video",
     "load_clip",

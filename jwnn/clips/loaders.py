@@ -34,6 +34,7 @@ __all__ = [
     "image_files",
     "VideoFrames",
     "load_otb",
+    "save_clip",
     "load_frames",
     "load_video",
     "load_clip",
@@ -197,6 +198,37 @@ def load_otb(path: str | os.PathLike, gt: str | os.PathLike | None = None) -> Cl
     frames, boxes = _match_length(path.name, ImageFiles(files), boxes)
     masks = _attach_masks(path, frames.paths)
     return Clip(name=path.name, frames=frames, boxes=boxes, fps=read_fps(path), masks=masks)
+
+
+def save_clip(clip: Clip, path: str | os.PathLike, ext: str = ".png", overwrite: bool = False) -> Path:
+    """Write ``clip`` as the OTB folder that :func:`load_otb` reads back: ``img/00000<ext>``...,
+    ``groundtruth_rect.txt`` (to 4 decimals; frames without valid truth as ``nan`` rows), ``fps.txt`` and, when the
+    clip has masks, ``masks/00000.png``... (0 / 255, the DAVIS layout). ``.png`` frames come back
+    bit for bit; ``.jpg`` is smaller and lossy. An existing non-empty ``path`` is an error unless
+    ``overwrite`` (then the images already in its ``img/`` and ``masks/`` are removed first, so that
+    no frame of the old clip stays). Returns ``path``."""
+    path = Path(path)
+    ext = ext if ext.startswith(".") else "." + ext
+    if ext.lower() not in IMAGE_EXTENSIONS:
+        raise ValueError(f"frame extension must be one of {IMAGE_EXTENSIONS}; got {ext!r}")
+    if path.exists() and (not path.is_dir() or any(path.iterdir())) and not overwrite:
+        raise ClipError(f"{path} exists and is not an empty folder (pass overwrite=True to write into it)")
+    for sub in ("img", "masks"):
+        if (path / sub).is_dir():
+            for f in image_files(path / sub):
+                f.unlink()
+    (path / "img").mkdir(parents=True, exist_ok=True)
+    if clip.masks is not None:
+        (path / "masks").mkdir(exist_ok=True)
+    for i in range(len(clip)):
+        if not cv2.imwrite(str(path / "img" / f"{i:05d}{ext}"), cv2.cvtColor(clip.frame(i), cv2.COLOR_RGB2BGR)):
+            raise ClipError(f"could not write frame {i} to {path / 'img'}")
+        if clip.masks is not None:
+            cv2.imwrite(str(path / "masks" / f"{i:05d}.png"), clip.mask(i).astype(np.uint8) * 255)
+    boxes = np.where(np.asarray(clip.valid)[:, None], np.asarray(clip.boxes, np.float64), np.nan)
+    np.savetxt(path / GT_NAMES[0], boxes, delimiter=",", fmt="%.4f")
+    (path / "fps.txt").write_text(f"{clip.fps:g}\n")
+    return path
 
 
 def _first_box_only(box: Any, n: int) -> np.ndarray:
