@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jwnn.fusion import materialize
 from jwnn.mapping import Mapping, Window, check_tuple_size
 
 COUNTER_DTYPES = (jnp.uint8, jnp.uint16, jnp.int32)
@@ -474,7 +475,7 @@ def address_map(region_bits, window: Window, weights) -> jax.Array:
         place = int(w).bit_length() - 1
         term = ((words[k, :, :, None] >> dxs) & 1).astype(jnp.int32) << place  # [N, dy, dx]
         addr = term if addr is None else addr | term
-    return addr
+    return materialize(addr)  # once, vectorised: each gather that reads it would recompute it per element
 
 
 def table_map(table, addr) -> jax.Array:

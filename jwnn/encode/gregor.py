@@ -19,6 +19,7 @@ import jax.numpy as jnp
 
 from jwnn.encode.base import Filter, Geometry, check_fraction, focus_box, prepare
 from jwnn.encode.codes import quantize
+from jwnn.fusion import materialize
 
 H_RANGE = 180.0  # OpenCV 8-bit hue range: degrees / 2
 SV_RANGE = 256.0  # bins of S and V split [0, 256) evenly
@@ -79,7 +80,7 @@ def kept_bins(counts, beta: float):
 def gregor_bits(region, geom: Geometry, alpha: float, beta: float, bins: tuple[int, int, int]):
     """``[Hr, Wr, 3]`` region -> ``[Hr, Wr, 1]`` uint8 Gregor bits (see the module docstring)."""
     y0, y1, x0, x1 = focus_box(geom, alpha)
-    idx = hsv_bins(rgb_to_hsv(region), bins)  # [Hr, Wr] joint bin of every region pixel
+    idx = materialize(hsv_bins(rgb_to_hsv(region), bins))  # [Hr, Wr] joint bin of every region pixel, once
     counts = histogram(idx[y0:y1, x0:x1], bins[0] * bins[1] * bins[2])  # [K] focus histogram
     keep = kept_bins(counts, beta)  # [K]
     return keep[idx].astype(jnp.uint8)[..., None]

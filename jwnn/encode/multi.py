@@ -39,6 +39,7 @@ from jwnn.encode.base import Filter, Geometry, check_fraction, check_positive, f
 from jwnn.encode.codes import thermometer
 from jwnn.encode.graycolour import gray_colour_bits, planes_for
 from jwnn.encode.gregor import check_bins, hsv_bins, rgb_to_hsv
+from jwnn.fusion import materialize
 
 CODES = ("colour", "opponent", "census", "gradient", "likelihood")
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, -1), (-1, 0), (-1, -1), (-1, 1))  # (dy, dx)
@@ -82,7 +83,7 @@ class ColourModel(NamedTuple):
 def colour_model(region, geom: Geometry, alpha: float, bins) -> tuple:
     """``(ColourModel of this region, [Hr, Wr] HSV bin of every cell)``."""
     y0, y1, x0, x1 = focus_box(geom, alpha)
-    idx = hsv_bins(rgb_to_hsv(region), bins)  # [Hr, Wr]
+    idx = materialize(hsv_bins(rgb_to_hsv(region), bins))  # [Hr, Wr], computed once for its three readers
     k = bins[0] * bins[1] * bins[2]
     every = jnp.bincount(idx.reshape(-1), length=k).astype(jnp.float32)  # [K]
     focus = jnp.bincount(idx[y0:y1, x0:x1].reshape(-1), length=k).astype(jnp.float32)  # [K]

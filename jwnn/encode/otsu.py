@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from jwnn.encode.base import Filter, check_fraction, focus_box, grey_uint8, prepare
+from jwnn.fusion import materialize
 
 LEVELS = 256
 
@@ -57,7 +58,7 @@ def otsu_threshold(hist):
 
 def otsu_raw_bits(region):
     """``[Hr, Wr, 3]`` region -> ``[Hr, Wr]`` uint8 ``grey > t`` with this region's Otsu ``t``."""
-    g = grey_uint8(region)  # [Hr, Wr]
+    g = materialize(grey_uint8(region))  # [Hr, Wr], once for the histogram and the compare
     t = otsu_threshold(grey_histogram(g))
     return (g > t).astype(jnp.uint8)
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from jwnn.fusion import materialize
+
 __all__ = ["sample_pixels", "sample_region"]
 
 
@@ -21,7 +23,7 @@ def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, row
     def axis(n, start, c, limit, size, which):
         u = jnp.arange(n, dtype=jnp.float32) if which is None else jnp.asarray(np.asarray(which, np.float32))
         coord = start + ((u[:, None] - margin) + sub[None, :]) * c  # [n, s]
-        idx = jnp.clip(jnp.floor(coord), 0, size - 1).astype(jnp.int32).reshape(-1)
+        idx = materialize(jnp.clip(jnp.floor(coord), 0, size - 1).astype(jnp.int32).reshape(-1))  # not per read
         centre = start + (u - margin + 0.5) * c  # [n]
         return idx, (centre >= 0) & (centre < limit)
 

@@ -1,0 +1,32 @@
+"""A value XLA computes once: a fusion barrier that XLA's CPU backend keeps.
+
+XLA fuses the arithmetic that makes a gather's indices into the gather's loop, so it runs again for
+every element read, in scalar code: the nearest-pixel coordinates of a 90 x 90 region read twice a
+cell side, or a pixel's HSV bin before its table lookup, cost more there than the reads themselves
+(measured on the paper's step: the region read 0.13 -> 0.06 ms and the Gregor filter 0.23 -> 0.1 ms
+once the indices are a buffer). ``jax.lax.optimization_barrier`` does not help: the CPU pipeline
+removes it before fusion. A conditional's result is a buffer, so :func:`materialize` passes the value
+through a ``lax.cond`` whose two branches return it unchanged (the predicate only has to be unknown
+at compile time: a known one is folded and the cond inlined). Under ``vmap`` the cond becomes a select and XLA may fuse again; the value is the
+same either way.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["materialize"]
+
+
+def materialize(x):
+    """``x`` (an integer or bool array) itself, computed into its own buffer before the ops that read it
+    (see the module doc). Both branches of the cond are the identity (the second an exclusive or with
+    0: identical branches would be merged and the cond dropped), so the predicate, a value of ``x``
+    unknown at compile time, does not change the result."""
+    x = jnp.asarray(x)
+    if not (jnp.issubdtype(x.dtype, jnp.integer) or x.dtype == jnp.bool_):
+        raise TypeError(f"materialize takes integer or bool arrays; got {x.dtype}")
+    if x.size == 0:
+        return x
+    flag = x.reshape(-1)[0] > 0
+    return jax.lax.cond(flag, lambda v: v, lambda v: jax.lax.bitwise_xor(v, jnp.zeros_like(v)), x)
