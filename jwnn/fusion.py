@@ -1,14 +1,18 @@
 """A value XLA computes once: a fusion barrier that XLA's CPU backend keeps.
 
-XLA fuses the arithmetic that makes a gather's indices into the gather's loop, so it runs again for
-every element read, in scalar code: the nearest-pixel coordinates of a 90 x 90 region read twice a
-cell side, or a pixel's HSV bin before its table lookup, cost more there than the reads themselves
-(measured on the paper's step: the region read 0.13 -> 0.06 ms and the Gregor filter 0.23 -> 0.1 ms
-once the indices are a buffer). ``jax.lax.optimization_barrier`` does not help: the CPU pipeline
-removes it before fusion. A conditional's result is a buffer, so :func:`materialize` passes the value
-through a ``lax.cond`` whose two branches return it unchanged (the predicate only has to be unknown
-at compile time: a known one is folded and the cond inlined). Under ``vmap`` the cond becomes a select and XLA may fuse again; the value is the
-same either way.
+XLA fuses the arithmetic that makes a gather's (or scatter's) indices into the gather's loop, so it
+runs again for every element read, in scalar code. Where that arithmetic is more than a few integer
+ops it costs more than the reads themselves. Measured on this package's steps, standalone: the
+nearest-pixel reads of the paper's 90 x 90 region, read twice a cell side, 0.13 -> 0.06 ms; the
+Gregor filter (a pixel's HSV bin, then its table lookup) 0.21 -> 0.07 ms; and, most, the two-class
+address maps that every score table of the default reads: its step on a DAVIS clip 3.8-4.2 -> 2.5-2.7
+ms.
+
+``jax.lax.optimization_barrier`` does not help: the CPU pipeline removes it before fusion. A
+conditional's result is a buffer, so :func:`materialize` passes the value through a ``lax.cond``
+whose two branches return it unchanged; the predicate only has to be unknown at compile time (a known
+one is folded and the cond inlined). Under ``vmap`` the cond becomes a select and XLA may fuse
+again; the value is the same either way.
 """
 from __future__ import annotations
 
