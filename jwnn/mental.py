@@ -9,7 +9,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn.fusion import materialize
 from jwnn.mapping import Mapping
 
 
@@ -119,7 +118,7 @@ def weighted_median(values, weights, bins: int = 512):
     values = values.reshape(-1)
     weights = weights.reshape(-1)
     top = jnp.maximum(values.max(), 1e-6)
-    idx = materialize(jnp.clip((values / top * bins).astype(jnp.int32), 0, bins - 1))  # not again per element
+    idx = jnp.clip((values / top * bins).astype(jnp.int32), 0, bins - 1)
     hist = jnp.zeros(bins, jnp.float32).at[idx].add(weights)
     cum = jnp.cumsum(hist)
     k = jnp.argmax(cum >= 0.5 * cum[-1])
