@@ -122,3 +122,45 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
             t["step", n].append(step_ms(n))
             t["scan", n].append(_scan_ms(config, clip, n))
     return {"clip": clip.name, **_medians(t, ("step", "scan"))}
+
+
+def fusion_gain(config, clip, box, retina, reps: int = 60, rounds: int = 15) -> dict:
+    """What :func:`jwnn.fusion.materialize` saves: the step (every output, and the harness's) built with
+    it and without it (``jwnn.fusion.ENABLED``), interleaved rounds in this process, on frame 1 of
+    ``clip``. ``*_saved`` is the median over rounds of each round's ``1 - with / without``."""
+    from jwnn import fusion
+    from jwnn.track import build
+    from jwnn.track.tracker import EVAL_OUTPUTS, clear_built
+
+    frame = jax.device_put(clip.frame(1))
+    calls = {}
+    try:
+        for on in (False, True):
+            fusion.ENABLED = on
+            clear_built()
+            for tag, outputs in (("all", None), ("eval", EVAL_OUTPUTS)):
+                trk = build(config, retina, outputs=outputs)
+                state, _ = trk.step(trk.init(clip.frame(0), box), frame)
+                jax.block_until_ready(trk.step(state, frame))
+                calls[tag, on] = (trk.step, state)
+    finally:
+        fusion.ENABLED = True
+        clear_built()
+
+    def step_ms(key):
+        fn, state = calls[key]
+        t0 = now()
+        for _ in range(reps):
+            jax.block_until_ready(fn(state, frame))
+        return (now() - t0) / reps * 1e3
+
+    t = {k: [] for k in calls}
+    for _ in range(rounds):
+        for k in calls:
+            t[k].append(step_ms(k))
+    out = {}
+    for tag in ("all", "eval"):
+        off, on = np.array(t[tag, False]), np.array(t[tag, True])
+        out.update({f"{tag}_ms": float(np.median(on)), f"{tag}_without_ms": float(np.median(off)),
+                    f"{tag}_saved": float(np.median(1.0 - on / off))})
+    return out

@@ -15,7 +15,9 @@ retina for the clip's first box (16 cells on the long side, several probes a fra
 ``default_real``: the default's figures on a real clip too (480 x 854 frames, beside the small
 built-in clip). ``scan_over_host`` is the best scan run over the best host run;
 ``scan_over_host_paired`` the median over the rounds of each round's scan / host (its two runs back to
-back, so a change of the shared machine's speed between rounds cancels out).
+back, so a change of the shared machine's speed between rounds cancels out). ``fusion``: the step
+with and without :func:`jwnn.fusion.materialize` (its ``ENABLED`` switch), interleaved in this
+process, and the share of the time it saves (:func:`_timing.fusion_gain`).
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _timing import in_memory, load_state, mask_cost, median_ms
+from _timing import fusion_gain, in_memory, load_state, mask_cost, median_ms
 from jwnn.clips import load_clip
 from jwnn.clips.clip import Clip
 from jwnn.clips.synthetic import make_dough_clip
@@ -94,6 +96,8 @@ def main():
                             args.repeats)}
     out["default_over_paper_step"] = out["default"]["step_ms"] / out["paper"]["step_ms"]
     out["default_mask"] = mask_cost(default, clip)  # the object mask's share of the default's time
+    out["fusion"] = {"paper": fusion_gain(paper, clip70, box70, (70, 70)),  # what jwnn.fusion saves
+                     "default": fusion_gain(default, clip, clip.first_box, default.retina_for(clip.first_box[2:]))}
     if args.real.exists():  # a real clip beside the built-in one: bigger frames
         real = in_memory(load_clip(args.real))
         out["default_real"] = {"clip": real.name, **bench(default, real, real.first_box,

@@ -19,7 +19,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["materialize"]
+__all__ = ["ENABLED", "materialize"]
+
+ENABLED = True  # False: materialize is the identity, read when a step is traced (experiments/bench_speed.py
+# measures what it saves, in one process: rebuild the trackers after changing it)
 
 
 def materialize(x):
@@ -30,7 +33,7 @@ def materialize(x):
     x = jnp.asarray(x)
     if not (jnp.issubdtype(x.dtype, jnp.integer) or x.dtype == jnp.bool_):
         raise TypeError(f"materialize takes integer or bool arrays; got {x.dtype}")
-    if x.size == 0:
+    if not ENABLED or x.size == 0:
         return x
     flag = x.reshape(-1)[0] > 0
     return jax.lax.cond(flag, lambda v: v, lambda v: jax.lax.bitwise_xor(v, jnp.zeros_like(v)), x)

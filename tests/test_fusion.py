@@ -29,3 +29,27 @@ def test_materialize_keeps_a_conditional_and_batches():
 def test_materialize_takes_integers_only():
     with pytest.raises(TypeError, match="integer or bool"):
         materialize(jnp.ones(3))
+
+
+def test_the_switch_makes_it_the_identity_and_a_step_the_same(monkeypatch):
+    """``fusion.ENABLED = False`` (what bench_speed compares against): no conditional, the same step."""
+    from jwnn import fusion
+    from jwnn.clips import make_dough_clip
+    from jwnn.track import TrackerConfig, build
+    from jwnn.track.tracker import clear_built
+
+    clip = make_dough_clip(seed=0, n_frames=30)
+    cfg = TrackerConfig.paper().replace(radius=3)
+    outs = {}
+    for on in (True, False):
+        monkeypatch.setattr(fusion, "ENABLED", on)
+        clear_built()
+        f = jax.jit(lambda x: jnp.take(jnp.arange(10), materialize(x % 10)))
+        assert ("conditional" in f.lower(jnp.arange(4)).compile().as_text()) == on
+        trk = build(cfg, (16, 16))
+        state = trk.init(clip.frame(0), clip.first_box)
+        for i in range(1, 6):
+            state, out = trk.step(state, clip.frame(i))
+        outs[on] = jax.tree.leaves(out)
+    clear_built()
+    assert all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs[True], outs[False]))

@@ -258,6 +258,12 @@ def build(config: TrackerConfig, retina: tuple, outputs=None) -> DRASiWTracker:
     return _build(config, tuple(int(v) for v in retina), as_outputs(outputs))
 
 
+def clear_built() -> None:
+    """Forget the trackers :func:`build` made, so the next build traces again (after changing a
+    module-level setting read when a step is traced, e.g. ``jwnn.fusion.ENABLED``)."""
+    _build.cache_clear()
+
+
 @lru_cache(maxsize=32)
 def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTracker:
     h, w = retina
