@@ -87,6 +87,14 @@ def mask_share_of(costs) -> dict:
             "clip_share_min": min(shares), "clip_share_max": max(shares)}
 
 
+def _repeat_ms(step, state, frame, reps: int) -> float:
+    """Mean ms of ``reps`` synchronised calls ``step(state, frame)`` on the same state (no carry)."""
+    t0 = now()
+    for _ in range(reps):
+        jax.block_until_ready(step(state, frame))
+    return (now() - t0) / reps * 1e3
+
+
 def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
     """The object mask's cost, two ways, each with the mask (``outputs=("mi_centre", "mask")``, what
     the harness asks for) and without it (``("mi_centre",)``), interleaved rounds, medians:
@@ -107,13 +115,7 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
         jax.block_until_ready(trk.step(state, frame))
         calls[name] = (trk.step, state)
 
-    def step_ms(name):
-        fn, state = calls[name]
-        t0 = now()
-        for _ in range(reps):
-            jax.block_until_ready(fn(state, frame))
-        return (now() - t0) / reps * 1e3
-
+    step_ms = lambda name: _repeat_ms(*calls[name], frame, reps)
     for name in MASK_OUTPUTS:
         _scan_ms(config, clip, name)  # compiled before the rounds
     t = {(k, n): [] for k in ("step", "scan") for n in MASK_OUTPUTS}
@@ -147,17 +149,10 @@ def fusion_gain(config, clip, box, retina, reps: int = 60, rounds: int = 15) -> 
         fusion.ENABLED = True
         clear_built()
 
-    def step_ms(key):
-        fn, state = calls[key]
-        t0 = now()
-        for _ in range(reps):
-            jax.block_until_ready(fn(state, frame))
-        return (now() - t0) / reps * 1e3
-
     t = {k: [] for k in calls}
     for _ in range(rounds):
         for k in calls:
-            t[k].append(step_ms(k))
+            t[k].append(_repeat_ms(*calls[k], frame, reps))
     out = {}
     for tag in ("all", "eval"):
         off, on = np.array(t[tag, False]), np.array(t[tag, True])
