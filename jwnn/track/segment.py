@@ -182,11 +182,11 @@ def _grid_key(frame, pos, size, frame_hw, cells, samples: int, rows=None, cols=N
 
 
 @functools.lru_cache(maxsize=8)
-def _ring_cells(cells: int) -> tuple:
-    """The cells of a ``cells x cells`` grid over the grown box that lie outside the box, as two
-    blocks of (rows, columns): the rows above and below the box (every column), and the box's rows
-    (the columns left and right of it). Static indices."""
-    u = (np.arange(cells, dtype=np.float32) + 0.5) / cells * RING - (RING - 1) / 2  # box units
+def _ring_cells(cells: int, ring: float) -> tuple:
+    """The cells of a ``cells x cells`` grid over the box grown ``ring`` times that lie outside the
+    box, as two blocks of (rows, columns): the rows above and below the box (every column), and the
+    box's rows (the columns left and right of it). Static indices."""
+    u = (np.arange(cells, dtype=np.float32) + 0.5) / cells * ring - (ring - 1) / 2  # box units
     out = (u < 0) | (u >= 1)  # the same on both axes: the grid is square
     outer, inner = np.nonzero(out)[0], np.nonzero(~out)[0]
     return tuple((r, c) for r, c in ((outer, np.arange(cells)), (inner, outer)) if r.size and c.size)
@@ -200,7 +200,7 @@ def _ring(frame, pos, size, frame_hw, cells):
     grown = size * RING
     cells = min(max(grid_of(cells)), RING_CELLS)
     start = pos - (grown - size) / 2
-    parts = [_grid_key(frame, start, grown, frame_hw, cells, RING_SAMPLES, r, c) for r, c in _ring_cells(cells)]
+    parts = [_grid_key(frame, start, grown, frame_hw, cells, RING_SAMPLES, r, c) for r, c in _ring_cells(cells, RING)]
     if not parts:  # RING <= 1: no surroundings
         return jnp.zeros((0, 2 if RGB_LEVELS else 1), jnp.int32), jnp.zeros((0,), bool)
     key = jnp.concatenate([k.reshape(-1) for k, _ in parts])
