@@ -133,7 +133,6 @@ def window_addresses(region_bits, index, weights):
 
 LANES = 32  # RAMs per vector group in the bitset kernel
 BITSET_MAX_N = 8  # the select tree picks one of 2**(n-5) words: at most 8 (n <= 8)
-_PACK_CHUNK = 24  # window positions packed per f32 dot: sums of distinct powers below 2**24 are exact
 
 
 def _take(flat, idx):
@@ -145,18 +144,6 @@ def _take(flat, idx):
     return jax.lax.gather(flat, idx[..., None], dn, (1,), mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
 
 
-def _pack_matrices(window: Window):
-    """``[C, Wr, w]`` float32 0/2**i matrices: column x of chunk c sums positions x + dx * s."""
-    wr, w = window.region_shape[1], window.retina_shape[1]
-    mats = []
-    for c0 in range(0, window.side, _PACK_CHUNK):
-        m = np.zeros((wr, w), np.float32)
-        for dx in range(c0, min(window.side, c0 + _PACK_CHUNK)):
-            m[np.arange(w) + dx * window.stride, np.arange(w)] = 2.0 ** (dx - c0)
-        mats.append(m)
-    return np.stack(mats)
-
-
 def pack_region(region_bits, window: Window):
     """Pack regions so one uint32 holds the ``2R+1`` horizontal positions of a retina cell.
 
@@ -165,23 +152,22 @@ def pack_region(region_bits, window: Window):
     ``window.region_shape`` or ``[M, *window.region_shape]``; returns ``[(Hr + 1) * w * B]`` or
     ``[M, (Hr + 1) * w * B]`` words.
 
-    The packing is a float32 matrix product per 24 positions (exact: sums of distinct powers of two
-    below 2**24), which XLA keeps as its own operation: an elementwise packing would be fused into
-    the gather that reads it and recomputed for every word read.
+    ``2R+1`` shifted ORs of column slices, computed into their own buffer (:func:`jwnn.fusion.materialize`):
+    fused into the gather that reads the words, they would run again for every word read. (The
+    packing was a float32 matrix product before, which XLA also kept apart; in the step the product
+    cost more: measured on the 441-position map at 70 x 70, 0.05-0.1 ms of about 0.35-0.45.)
     """
     hr, wr = window.region_shape[:2]
     single = region_bits.ndim == len(window.region_shape)
     planes = int(np.prod(window.region_shape[2:], dtype=int))
-    bits = region_bits.reshape((-1, hr, wr, planes))  # [M, Hr, Wr, B]
-    bits = jnp.pad(bits.astype(jnp.float32), ((0, 0), (0, 1), (0, 0), (0, 0)))  # [M, Hr+1, Wr, B]
-    rows = jnp.swapaxes(bits, 2, 3).reshape(-1, wr)  # [M*(Hr+1)*B, Wr]
+    w, s = window.retina_shape[1], window.stride
+    bits = region_bits.reshape((-1, hr, wr, planes)).astype(jnp.uint32)  # [M, Hr, Wr, B]
+    bits = jnp.pad(bits, ((0, 0), (0, 1), (0, 0), (0, 0)))  # [M, Hr+1, Wr, B]: the zero row
     packed = None
-    for c, mat in enumerate(_pack_matrices(window)):
-        part = jnp.matmul(rows, jnp.asarray(mat), precision=jax.lax.Precision.HIGHEST)  # [M*(Hr+1)*B, w]
-        part = part.astype(jnp.uint32) << (c * _PACK_CHUNK)
+    for dx in range(window.side):
+        part = bits[:, :, dx * s: dx * s + w, :] << dx  # [M, Hr+1, w, B]
         packed = part if packed is None else packed | part
-    w = packed.shape[-1]
-    packed = jnp.swapaxes(packed.reshape(-1, hr + 1, planes, w), 2, 3).reshape(bits.shape[0], -1)  # [M, (Hr+1)*w*B]
+    packed = materialize(packed.reshape(bits.shape[0], -1))  # [M, (Hr+1)*w*B]
     return packed[0] if single else packed
 
 

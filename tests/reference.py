@@ -93,6 +93,21 @@ def ref_bit_table(M, b=0, lanes=32):
     return out.astype(np.uint32)
 
 
+def ref_pack_region(region, retina_shape, radius: int, stride: int) -> np.ndarray:
+    """``[(Hr + 1) * w * B]`` words: word ``(y, x, b)`` has bit ``dx`` = ``region[y, x + dx * stride, b]``
+    for ``dx < 2R+1``; the last row (``y = Hr``) is zero."""
+    region = region.reshape(region.shape[:2] + (-1,))
+    hr, _, planes = region.shape
+    w = retina_shape[1]
+    out = np.zeros((hr + 1, w, planes), np.uint64)
+    for y in range(hr):
+        for x in range(w):
+            for b in range(planes):
+                for dx in range(2 * radius + 1):
+                    out[y, x, b] += int(region[y, x + dx * stride, b]) << dx
+    return out.reshape(-1).astype(np.uint32)
+
+
 def ref_bleach(values: np.ndarray):
     """Linear bleaching loop over levels b = 0, 1, ... on values [C, N]."""
     b = 0

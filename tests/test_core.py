@@ -8,8 +8,8 @@ from hypothesis import given, settings, strategies as st
 from jwnn import mental, ram
 from jwnn.mapping import make_mapping, make_window, region_shape_for, window_index
 from reference import (ref_addresses, ref_back_project, ref_bit_table, ref_bleach, ref_centre_of_mass,
-                       ref_forget, ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_regions_counts, ref_response,
-                       ref_response_map, ref_support_image, ref_train)
+                       ref_forget, ref_mapping_cells, ref_memories_counts, ref_mental_image, ref_pack_region,
+                       ref_regions_counts, ref_response, ref_response_map, ref_support_image, ref_train)
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -236,9 +236,24 @@ def test_batched_kernels_under_vmap_equal_item_by_item(n):
     assert np.array_equal(np.asarray(jax.vmap(mc)(pairs, xb[:2])), want)
 
 
+@settings(max_examples=15, deadline=None)
+@given(case=window_cases, radius=st.integers(0, 15), seed=st.integers(0, 99), regions=st.integers(1, 3))
+def test_pack_region_matches_reference(case, radius, seed, regions):
+    """The packed words of one region and of a stack of regions, every radius the packed kernels take."""
+    h, w, bpc, n, _, stride = case
+    shape = (h, w) if bpc == 1 else (h, w, bpc)
+    if h * w * bpc < n:
+        return
+    win = make_window(make_mapping(shape, n, seed), radius, stride)
+    stack = np.random.default_rng(seed).integers(0, 2, (regions,) + win.region_shape).astype(np.uint8)
+    want = [ref_pack_region(r, win.retina_shape, radius, stride) for r in stack]
+    assert np.array_equal(np.asarray(ram.pack_region(jnp.asarray(stack[0]), win)), want[0])
+    assert np.array_equal(np.asarray(ram.pack_region(jnp.asarray(stack), win)), np.stack(want))
+
+
 @pytest.mark.parametrize("radius,n", [(12, 8), (15, 5), (13, 10)])
 def test_packed_kernels_at_large_radius_equal_the_gather(radius, n):
-    """2R+1 > 24 positions: the region is packed by two matrix products (both kernels)."""
+    """2R+1 > 24 positions (the limit of the float packing there was before): both kernels."""
     m = make_mapping((5, 6), n, 1, "pad0")
     win = make_window(m, radius, 1)
     rng = np.random.default_rng(radius)
