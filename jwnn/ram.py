@@ -454,7 +454,7 @@ def address_map(region_bits, window: Window, weights) -> jax.Array:
     if window.words is None:
         raise ValueError("address_map needs a shared-mapping window with R <= 15 (window.words)")
     packed = pack_region(region_bits, window)  # [L] words, one per (cell, bit) plus the zero word
-    words = packed[jnp.asarray(window.words)]  # [n, N, dy] packed words of every tuple bit
+    words = _take(packed, jnp.asarray(window.words.astype(np.uint32)))  # [n, N, dy] packed words of every tuple bit
     dxs = jnp.arange(window.side, dtype=jnp.uint32)
     addr = None
     for k, w in enumerate(np.asarray(weights)):  # static unroll over the n bits of a tuple
