@@ -474,7 +474,10 @@ def table_map(table, addr) -> jax.Array:
 
 
 def table_values(table, addr) -> jax.Array:
-    """``table[j, addr[j, ...]]`` for addresses ``addr [N, ...]`` (the values a window reads)."""
+    """``table[j, addr[j, ...]]`` for addresses ``addr [N, ...]`` (the values a window reads).
+
+    The addresses must be in ``[0, 2**n)`` (as :func:`address_map` makes them): they are read
+    unchecked (one flat gather with uint32 indices, no clamp per read)."""
     num, locs = table.shape
-    offs = (jnp.arange(num, dtype=jnp.int32) * locs).reshape((num,) + (1,) * (addr.ndim - 1))
-    return table.reshape(-1)[addr + offs]
+    offs = (jnp.arange(num, dtype=jnp.uint32) * locs).reshape((num,) + (1,) * (addr.ndim - 1))
+    return _take(table.reshape(-1), addr.astype(jnp.uint32) + offs)  # addresses are in range by construction
