@@ -123,15 +123,17 @@ def _model(rng, k=K, sparse=0.7):
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.sampled_from([0.3, 0.6]), st.booleans())
-def test_segment_and_update_equal_the_reference(seed, threshold, learn):
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.3, 0.6]), st.booleans(), st.booleans())
+def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float):
+    """uint8 frames (keys from integer sums) and float frames (from float means) alike."""
     rng = np.random.default_rng(seed)
     cells = 8
     frame = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
     frame[8:20, 10:26] = rng.integers(0, 256, 3)  # a flat-coloured object
     model = _model(rng)
     pos, size, hw = jnp.array([6.0, 8.0]), jnp.array([16.0, 20.0]), jnp.array([30.0, 40.0])
-    mask, idx, inside = SG.segment(model, jnp.asarray(frame), pos, size, hw, cells, threshold)
+    given_frame = jnp.asarray(frame, jnp.float32 if as_float else jnp.uint8)
+    mask, idx, inside = SG.segment(model, given_frame, pos, size, hw, cells, threshold)
     region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), cells, SG.SAMPLES)
     want_idx = np.asarray(SG.colour_bins(jnp.asarray(region, jnp.float32)))  # bins: test_colour_bins_equal_colorsys
     assert np.array_equal(np.asarray(idx), want_idx) and np.array_equal(np.asarray(inside), want_in)
@@ -139,7 +141,7 @@ def test_segment_and_update_equal_the_reference(seed, threshold, learn):
                            threshold)
     assert np.array_equal(np.asarray(mask), want)
 
-    new = SG.update(model, jnp.asarray(frame), pos, size, hw, cells, mask, idx, inside, jnp.asarray(learn))
+    new = SG.update(model, given_frame, pos, size, hw, cells, mask, idx, inside, jnp.asarray(learn))
     grown = np.asarray(size) * SG.RING
     rc = min(cells, SG.RING_CELLS)
     ring, ring_in = ref.ref_grid_sample(frame, np.asarray(pos) - (grown - np.asarray(size)) / 2, grown, (30, 40),

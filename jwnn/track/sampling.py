@@ -33,16 +33,17 @@ def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, row
     return jnp.take(lines, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
 
 
-def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples):
+def sample_region(frame, pos, cell, frame_hw, region_cells, margin, samples, rows=None, cols=None):
     """Resample the search region around ``pos`` to cells: ``[Hr, Wr, 3]`` float32 and ``[Hr, Wr]`` inside-mask.
 
     Cell ``(u, v)`` covers frame pixels ``pos + ((u, v) - margin) * cell`` to one cell further; its
     value is the mean of ``samples x samples`` nearest-pixel reads (:func:`sample_pixels`). Cells
     whose centre is outside the real frame are marked outside (their bits are forced to 0: padding).
+    ``rows`` / ``cols``: only those cells (static indices), as in :func:`sample_pixels`.
     """
-    hr, wr = region_cells
     s = samples
-    pix, inside = sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples)
+    pix, inside = sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, rows, cols)
+    hr, wr = inside.shape
     pix = pix.reshape(hr, s, wr, s, 3)
     if jnp.issubdtype(pix.dtype, jnp.integer):  # the integer sum is exact, so this is the float mean bit
         # for bit, and XLA's CPU float reduce here was 15 % of the paper step

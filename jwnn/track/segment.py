@@ -167,18 +167,16 @@ def _grid_key(frame, pos, size, frame_hw, cells, samples: int, rows=None, cols=N
     ``samples**2`` a power of two, the keys come from the integer sums of each cell's reads: the same
     keys as from the float means, and XLA's CPU float conversions and reduces were a third of the
     mask's time."""
-    gh, gw = grid_of(cells)
+    grid = grid_of(cells)
+    cell = size / jnp.asarray(grid, jnp.float32)
     if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
-        pix, inside = sample_pixels(frame, pos, size / jnp.asarray((gh, gw), jnp.float32), frame_hw, (gh, gw), 0,
-                                    samples, rows, cols)
+        pix, inside = sample_pixels(frame, pos, cell, frame_hw, grid, 0, samples, rows, cols)
         if samples > 1:
             h, w = inside.shape
             pix = pix.reshape(h, samples, w, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
         return colour_key(pix, samples * samples), inside
-    region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples)
-    ys = slice(None) if rows is None else np.asarray(rows)
-    xs = slice(None) if cols is None else np.asarray(cols)
-    return colour_key(region[ys][:, xs]), inside[ys][:, xs]
+    region, inside = sample_region(frame, pos, cell, frame_hw, grid, 0, samples, rows, cols)  # a float frame
+    return colour_key(region), inside
 
 
 @functools.lru_cache(maxsize=8)
