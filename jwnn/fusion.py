@@ -11,8 +11,10 @@ ms.
 ``jax.lax.optimization_barrier`` does not help: the CPU pipeline removes it before fusion. A
 conditional's result is a buffer, so :func:`materialize` passes the value through a ``lax.cond``
 whose two branches return it unchanged; the predicate only has to be unknown at compile time (a known
-one is folded and the cond inlined). Under ``vmap`` the cond becomes a select and XLA may fuse
-again; the value is the same either way.
+one is folded and the cond inlined). Under ``vmap`` a cond with a batched operand becomes a select,
+which XLA fuses again, so :func:`materialize` has its own batching rule: one cond over the whole
+batched array (measured: 16 of the default's address maps under ``vmap``, 8.9 ms with the select
+against 3.1 ms before the packing used it, and the cond brings them back).
 """
 from __future__ import annotations
 
@@ -35,5 +37,20 @@ def materialize(x):
         raise TypeError(f"materialize takes integer or bool arrays; got {x.dtype}")
     if not ENABLED or x.size == 0:
         return x
+    return _barrier(x)
+
+
+def _cond(x):
     flag = x.reshape(-1)[0] > 0
     return jax.lax.cond(flag, lambda v: v, lambda v: jax.lax.bitwise_xor(v, jnp.zeros_like(v)), x)
+
+
+@jax.custom_batching.custom_vmap
+def _barrier(x):
+    return _cond(x)
+
+
+@_barrier.def_vmap
+def _barrier_batched(axis_size, in_batched, x):
+    """Under ``vmap``: the same barrier over the whole batch (a cond, not a per-lane select)."""
+    return _barrier(x), in_batched[0]

@@ -24,6 +24,10 @@ def test_materialize_keeps_a_conditional_and_batches():
     assert "conditional" in hlo  # the cond survives compilation: the indices are a buffer
     x = jnp.arange(12, dtype=jnp.int32).reshape(3, 4)
     assert np.array_equal(np.asarray(jax.vmap(f)(x)), (np.asarray(x) * 2 % 10) * 3)
+    batched = jax.jit(jax.vmap(jax.vmap(f))).lower(x.reshape(3, 2, 2)).compile().as_text()
+    assert "conditional" in batched  # under vmap (twice) too: one cond over the batch, not a select
+    want = (np.asarray(x) * 2 % 10 * 3).reshape(3, 2, 2)
+    assert np.array_equal(np.asarray(jax.vmap(jax.vmap(f))(x.reshape(3, 2, 2))), want)
 
 
 def test_materialize_takes_integers_only():
