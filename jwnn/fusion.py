@@ -40,14 +40,10 @@ def materialize(x):
     return _barrier(x)
 
 
-def _cond(x):
-    flag = x.reshape(-1)[0] > 0
-    return jax.lax.cond(flag, lambda v: v, lambda v: jax.lax.bitwise_xor(v, jnp.zeros_like(v)), x)
-
-
 @jax.custom_batching.custom_vmap
 def _barrier(x):
-    return _cond(x)
+    flag = x.reshape(-1)[0] > 0
+    return jax.lax.cond(flag, lambda v: v, lambda v: jax.lax.bitwise_xor(v, jnp.zeros_like(v)), x)
 
 
 @_barrier.def_vmap

@@ -68,17 +68,17 @@ def grid_of(cells) -> tuple[int, int]:
     return int(gh), int(gw)
 
 
-def grid_sample(frame, pos, size, frame_hw, cells, samples: int = SAMPLES):
+def grid_sample(frame, pos, size, frame_hw, cells, samples: int = SAMPLES, rows=None, cols=None):
     """The frame over the box ``pos (y, x), size (h, w)`` on a grid of ``cells`` (rows and columns,
     :func:`grid_of`): ``([gh, gw, 3] float32 mean colour of each cell, [gh, gw] bool cell centre
-    inside the frame)``.
+    inside the frame)``; ``rows`` / ``cols`` (static cell indices, default all): only those cells.
 
     Cell ``(u, v)`` covers ``pos + (u, v) * size / (gh, gw)`` to one cell further; its colour is the
     mean of ``samples x samples`` nearest-pixel reads at the sub-cell centres (clamped to the frame):
     :func:`jwnn.track.sampling.sample_region` without a margin.
     """
     grid = grid_of(cells)
-    return sample_region(frame, pos, size / jnp.asarray(grid, jnp.float32), frame_hw, grid, 0, samples)
+    return sample_region(frame, pos, size / jnp.asarray(grid, jnp.float32), frame_hw, grid, 0, samples, rows, cols)
 
 
 def n_bins() -> int:
@@ -167,15 +167,15 @@ def _grid_key(frame, pos, size, frame_hw, cells, samples: int, rows=None, cols=N
     ``samples**2`` a power of two, the keys come from the integer sums of each cell's reads: the same
     keys as from the float means, and XLA's CPU float conversions and reduces were a third of the
     mask's time."""
-    grid = grid_of(cells)
-    cell = size / jnp.asarray(grid, jnp.float32)
     if jnp.issubdtype(frame.dtype, jnp.integer) and samples & (samples - 1) == 0:
-        pix, inside = sample_pixels(frame, pos, cell, frame_hw, grid, 0, samples, rows, cols)
+        grid = grid_of(cells)
+        pix, inside = sample_pixels(frame, pos, size / jnp.asarray(grid, jnp.float32), frame_hw, grid, 0, samples,
+                                    rows, cols)
         if samples > 1:
             h, w = inside.shape
             pix = pix.reshape(h, samples, w, samples, 3).astype(jnp.int32).sum(axis=(1, 3))
         return colour_key(pix, samples * samples), inside
-    region, inside = sample_region(frame, pos, cell, frame_hw, grid, 0, samples, rows, cols)  # a float frame
+    region, inside = grid_sample(frame, pos, size, frame_hw, cells, samples, rows, cols)  # a float frame
     return colour_key(region), inside
 
 
