@@ -33,6 +33,19 @@ def test_scan_gives_the_host_loops_boxes_bit_for_bit(cfg):
     assert auto.path == "scan" and np.array_equal(auto.boxes, host.boxes) and auto.outputs.mental.shape == (10, 0)
 
 
+def test_scan_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
+    """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
+    rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to
+    read row 80 in the host step and 81 in the scan (jwnn.track.sampling.rounded); the boxes then
+    parted by 300 px."""
+    from jwnn.clips import load_clip
+    lazy = load_clip(shared_clips / "davis_parkour")
+    clip = Clip(lazy.name, lazy.load_all()[:24], lazy.boxes[:24], lazy.valid[:24])
+    host = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="host")
+    scan = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="scan")
+    assert np.array_equal(host.boxes, scan.boxes)
+
+
 def test_scan_reproduces_the_paper_golden_on_the_dough_clip():
     lazy = make_dough_clip(seed=0, n_frames=80)
     clip = Clip(lazy.name, lazy.load_all(), lazy.boxes, lazy.valid)

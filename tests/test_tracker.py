@@ -10,6 +10,7 @@ from jwnn.clips.clip import Clip
 from jwnn.encode.base import Geometry
 from jwnn.mapping import make_mapping
 from jwnn.track import TrackerConfig, build, start, summarize, track
+from jwnn.track.sampling import sample_pixels
 from jwnn.track.tracker import sample_region
 from reference import ref_centre_of_mass, ref_forget, ref_mental_image, ref_response_map
 
@@ -76,6 +77,24 @@ def test_sample_region_matches_numpy():
             ref[u, v] = frame[min(max(y, 0), 29), min(max(x, 0), 39)]
     assert np.allclose(np.asarray(region), ref)
     assert np.array_equal(np.asarray(inside), ins)
+
+
+def test_the_offset_is_rounded_before_it_is_added_in_every_compilation():
+    """``pos + offset * cell`` within float32 rounding of a pixel edge (davis_parkour's frame 19 with
+    the paper preset): the reference rounds the product, then the sum (row 81); a fused multiply-add
+    rounds once (80.99999..., row 80), which XLA's CPU backend did in a single compiled call with a
+    traced cell size and not in a scan body. Both read row 81."""
+    frame = jnp.asarray(np.arange(120, dtype=np.uint8)[:, None, None].repeat(4, 1).repeat(3, 2))  # row y holds y
+    pos, cell = np.float32(63.59999465942383), np.float32(168.0) / np.float32(70.0)
+    want = np.floor(pos + np.float32(np.float32(7.25) * cell))  # region row 17, first read: offset 7.25 cells
+
+    def read(p, c):  # read 34 = cell 17's first, margin 10, two reads a cell side
+        pix, _ = sample_pixels(frame, jnp.stack([p, 0.0]), jnp.stack([c, 1.0]), jnp.array([120.0, 4.0]), (18, 1), 10, 2)
+        return pix[34, 0, 0]
+
+    single = jax.jit(read)(pos, cell)
+    scanned = jax.jit(lambda ps: jax.lax.scan(lambda c, p: (c, read(p, jnp.float32(cell))), 0, ps)[1])(jnp.full(3, pos))
+    assert want == 81 and int(single) == 81 and np.array_equal(np.asarray(scanned), [81, 81, 81])
 
 
 @settings(max_examples=20, deadline=None)

@@ -2,12 +2,27 @@
 segmenter's grid share."""
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jwnn.fusion import materialize
 
-__all__ = ["sample_pixels", "sample_region"]
+__all__ = ["rounded", "sample_pixels", "sample_region"]
+
+
+def rounded(x):
+    """``x`` (float32) computed into its own buffer (:func:`jwnn.fusion.materialize` of its bits), so
+    that an addition after it adds the rounded value, as numpy does.
+
+    XLA's CPU backend lets LLVM contract a multiply and an add into one fused multiply-add (one
+    rounding instead of two), and whether it does depends on how the code around them is fused: the
+    same read ``pos + offset * cell`` then fell on the other side of a pixel edge in a ``lax.scan``
+    than in a single compiled step (the paper preset on davis_parkour, frame 19: one region row
+    81 against 80), and the two paths' boxes parted. With the product made first, every compilation
+    floors the same coordinate, the reference's."""
+    x = jnp.asarray(x, jnp.float32)
+    return jax.lax.bitcast_convert_type(materialize(jax.lax.bitcast_convert_type(x, jnp.int32)), jnp.float32)
 
 
 def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, rows=None, cols=None):
@@ -18,17 +33,24 @@ def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, row
     region's."""
     hr, wr = region_cells
     s = samples
-    sub = (jnp.arange(s, dtype=jnp.float32) + 0.5) / s  # [s]
+    sub = np.append((np.arange(s, dtype=np.float32) + 0.5) / s, np.float32(0.5))  # [s + 1]: the reads, the centre
 
-    def axis(n, start, c, limit, size, which):
-        u = jnp.arange(n, dtype=jnp.float32) if which is None else jnp.asarray(np.asarray(which, np.float32))
-        coord = start + ((u[:, None] - margin) + sub[None, :]) * c  # [n, s]
+    def offsets(n, c, which):  # [n, s + 1] offsets from the region's start, in pixels
+        u = np.arange(n, dtype=np.float32) if which is None else np.asarray(which, np.float32)
+        return jnp.asarray((u[:, None] - margin) + sub[None, :], jnp.float32) * c
+
+    oy, ox = offsets(hr, cell[0], rows), offsets(wr, cell[1], cols)
+    both = rounded(jnp.concatenate([oy.reshape(-1), ox.reshape(-1)]))
+    oy, ox = both[: oy.size].reshape(oy.shape), both[oy.size:].reshape(ox.shape)
+
+    def axis(start, off, limit, size):
+        coord = start + off[:, :s]  # [n, s]
         idx = materialize(jnp.clip(jnp.floor(coord), 0, size - 1).astype(jnp.int32).reshape(-1))  # not per read
-        centre = start + (u - margin + 0.5) * c  # [n]
+        centre = start + off[:, s]  # [n]
         return idx, (centre >= 0) & (centre < limit)
 
-    iy, in_y = axis(hr, pos[0], cell[0], frame_hw[0], frame.shape[0], rows)
-    ix, in_x = axis(wr, pos[1], cell[1], frame_hw[1], frame.shape[1], cols)
+    iy, in_y = axis(pos[0], oy, frame_hw[0], frame.shape[0])
+    ix, in_x = axis(pos[1], ox, frame_hw[1], frame.shape[1])
     lines = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
     return jnp.take(lines, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
 
