@@ -20,7 +20,8 @@ def rounded(x):
     same read ``pos + offset * cell`` then fell on the other side of a pixel edge in a ``lax.scan``
     than in a single compiled step (the paper preset on davis_parkour, frame 19: one region row
     81 against 80), and the two paths' boxes parted. With the product made first, every compilation
-    floors the same coordinate, the reference's."""
+    floors the same coordinate, the reference's. (With ``jwnn.fusion.ENABLED = False``, a switch for
+    measuring the barriers, there is none here either.)"""
     x = jnp.asarray(x, jnp.float32)
     return jax.lax.bitcast_convert_type(materialize(jax.lax.bitcast_convert_type(x, jnp.int32)), jnp.float32)
 
