@@ -3,7 +3,7 @@ CNN tracker vs HIOB with a weightless head (``hiob-wnn*``) vs NanoTrack (a small
 OpenCV's MIL / KCF / CSRT, through the harness, on the same frames.
 
     python experiments/compare.py [--clips ../shared/clips] [--frames 0] [--only clipA,clipB]
-                                  [--out experiments/out/compare] [--threads 1] [--results DIR]
+                                  [--out experiments/out/compare] [--threads 1] [--results DIR] [--keep]
                                   [--trackers drasiw,drasiw-paper,KCF,MIL,CSRT,nano,hiob-hgc@s=200,
                                               hiob-wnn,hiob-wnn@s=104,hiob-wnn-conv3,hiob-wnn-nano]
 
@@ -16,8 +16,12 @@ the default order, so a partial run has every cheap tracker complete.
 ``--frames N`` cuts every clip to its first N frames for EVERY tracker; 0 = whole clips. Writes
 report.{json,md} and compare.json (the table, the code version, the machine, what was skipped) into
 ``--out`` (and compare.{json,md} into ``--results``: experiments/results/compare.md); resumable
-(finished clips are skipped, settings are checked), so the same command continues an interrupted run. ``--threads N`` (default 1) caps XLA's and OpenCV's threads so a
-background run leaves the other cores alone; fps are measured under that cap.
+(finished clips are skipped, settings are checked), so the same command continues an interrupted run.
+``--threads N`` (default 1) caps XLA's and OpenCV's threads so a background run leaves the other cores
+alone; fps are measured under that cap. ``--keep`` (with ``--results``) keeps the trackers of the
+compare.json already in ``--results`` that this run's ``--out`` does not hold, with the code version
+each ran: rerun a few trackers into a fresh ``--out`` and the table keeps the others' rows (``runs``
+in compare.json says which code gave each; the clips and frames must be the same).
 """
 from __future__ import annotations
 
@@ -122,6 +126,18 @@ def same_frames(rep: dict, a: str, b: str) -> dict | None:
     return out
 
 
+def kept(rep: dict, runs: dict, earlier: dict) -> tuple[dict, dict]:
+    """``(rep, runs)`` with the trackers of an ``earlier`` compare.json that ``rep`` lacks: their
+    per-clip rows and overall means, and the code version and machine each ran on (``runs``; the
+    earlier table's machine where its run does not say). What ``rep`` holds wins."""
+    rep, runs = dict(rep), dict(runs)
+    for t, overall in earlier.get("overall", {}).items():
+        if t not in rep:
+            rep[t] = {**earlier["per_clip"][t], "_overall": overall}
+            runs[t] = {"machine": earlier.get("machine"), **earlier.get("runs", {}).get(t, {})}
+    return rep, runs
+
+
 def markdown(summary: dict, rep: dict) -> str:
     """compare.md: the overall table, the weightless head against HIOB on the same frames, AUC per
     clip, what is missing and how to resume."""
@@ -132,7 +148,8 @@ def markdown(summary: dict, rep: dict) -> str:
                  f"{t} lacks " + ("every clip" if len(m) == len(summary["clips"]) else
                                   f"{len(m)} of {len(summary['clips'])} clips ({', '.join(m)})")
                  for t, m in summary["missing_clips"].items()))
-    runs = ", ".join(f"{t} {r['code_version']}" for t, r in sorted(summary.get("runs", {}).items()))
+    on = lambda r: f" on {r['machine']}" if r.get("machine") not in (None, summary["machine"]) else ""
+    runs = ", ".join(f"{t} {r.get('code_version', '?')}{on(r)}" for t, r in sorted(summary.get("runs", {}).items()))
     lines = [f"# {summary['title']}", "",
              f"Code {summary['code_version']} (the report; the code each tracker ran: {runs or 'not recorded'}), "
              f"{summary['machine']}, "
@@ -174,8 +191,12 @@ def main():
     ap.add_argument("--threads", type=int, default=1, help="XLA / OpenCV / BLAS threads (0: leave as is)")
     ap.add_argument("--report-only", action="store_true", help="rewrite the reports from the results so far")
     ap.add_argument("--results", default="", help="also write compare.{json,md} here (e.g. experiments/results)")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep the trackers of --results/compare.json that --out lacks (rerun a few, keep the rest)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
+    if args.keep and not args.results:
+        raise SystemExit("--keep merges into the compare.json of --results: give --results DIR")
     version = code_version()  # of the code this process imports (before any later edit of the checkout)
     if args.threads:
         single_thread_env(args.threads)
@@ -198,6 +219,14 @@ def main():
     clips = runner.load_clips(paths, lambda n, e: failed.__setitem__(n, str(e)))
     if args.frames:
         clips = [c.subclip(0, min(args.frames, len(c)), name=c.name) for c in clips]
+    names = [c.name for c in clips]
+    earlier = Path(args.results) / "compare.json" if args.results else None
+    before = json.loads(earlier.read_text()) if args.keep and earlier.is_file() else None
+    if before is not None and (before.get("frames_per_clip") != args.frames
+                               or sorted(before.get("clips", [])) != sorted(names)):
+        raise SystemExit(f"--keep: {earlier} holds other clips or frames ({len(before.get('clips', []))} clips, "
+                         f"frames {before.get('frames_per_clip')}) than this run ({len(names)} clips, frames "
+                         f"{args.frames}): its rows would not be comparable")
     best = best_setting(Path(args.best_from))
     entries, skipped = [], {}
     for spec in args.trackers.split(","):
@@ -221,12 +250,14 @@ def main():
     if not args.report_only:
         for entry in entries:  # one tracker at a time so the report can be rewritten as each finishes
             runs = json.loads(runs_file.read_text()) if runs_file.is_file() else {}
-            runs[entry[0]] = {"code_version": version, "threads": args.threads}
+            runs[entry[0]] = {"code_version": version, "threads": args.threads, "machine": machine()}
             runs_file.write_text(json.dumps(runs, indent=1))
             runner.run([entry], clips, out, progress=not args.quiet)
             report.write_report(out, title=title, per_clip_plots=False)
     rep = report.write_report(out, title=title, per_clip_plots=False)
-    names = [c.name for c in clips]
+    runs = json.loads(runs_file.read_text()) if runs_file.is_file() else {}
+    if before is not None:
+        rep, runs = kept(rep, runs, before)
     missing = {t: sorted(set(names) - {c for c, r in rows.items() if not c.startswith("_") and "error" not in r})
                for t, rows in rep.items()}
     missing.update({n: names for n, _, _ in entries if n not in rep})
@@ -237,13 +268,13 @@ def main():
     cnn = [t for t in rep if t.startswith("hiob") and not t.startswith("hiob-wnn")]
     pairs = {f"{a} vs {b}": same_frames(rep, a, b) for a in wnn for b in cnn}
     summary = {"title": title, "code_version": version, "machine": machine(), "threads": args.threads,
-               "frames_per_clip": args.frames, "clips": names, "trackers": [n for n, _, _ in entries],
+               "frames_per_clip": args.frames, "clips": names, "trackers": list(rep),
                "skipped": skipped, "load_failures": failed, "missing_clips": {t: m for t, m in missing.items() if m},
                "complete": not any(missing.values()) and not skipped,
                "overall": {t: rows["_overall"] for t, rows in rep.items()},
                "best_setting": best.to_dict() if best else None, "fps_ratio_over_hiob": ratios,
                "same_frames": {k: v for k, v in pairs.items() if v is not None},
-               "runs": json.loads(runs_file.read_text()) if runs_file.is_file() else {},
+               "runs": runs,
                "per_clip": {t: {c: r for c, r in rows.items() if not c.startswith("_")} for t, rows in rep.items()}}
     from jwnn.evaluate.files import jsonable
 
