@@ -148,11 +148,15 @@ def markdown(summary: dict, rep: dict) -> str:
                  f"{t} lacks " + ("every clip" if len(m) == len(summary["clips"]) else
                                   f"{len(m)} of {len(summary['clips'])} clips ({', '.join(m)})")
                  for t, m in summary["missing_clips"].items()))
-    on = lambda r: f" on {r['machine']}" if r.get("machine") not in (None, summary["machine"]) else ""
-    runs = ", ".join(f"{t} {r.get('code_version', '?')}{on(r)}" for t, r in sorted(summary.get("runs", {}).items()))
+    runs = ", ".join(f"{t} {r.get('code_version', '?')}" for t, r in sorted(summary.get("runs", {}).items()))
+    machines: dict = {}  # machine -> the trackers that ran on it (kept rows can come from another one)
+    for t, r in sorted(summary.get("runs", {}).items()):
+        machines.setdefault(r.get("machine") or summary["machine"], []).append(t)
+    where = (summary["machine"] if len(machines) <= 1 else
+             "; ".join(f"{m} ({', '.join(ts)})" for m, ts in machines.items()))
     lines = [f"# {summary['title']}", "",
              f"Code {summary['code_version']} (the report; the code each tracker ran: {runs or 'not recorded'}), "
-             f"{summary['machine']}, "
+             f"{where}, "
              f"{summary['threads']} thread(s) a tracker (XLA, OpenCV, BLAS). {len(summary['clips'])} clips of "
              f"../shared/clips, {summary['frames_per_clip'] or 'every'} frame(s) each. fps = frames / seconds "
              "inside `update` (decoding and `init` excluded; runs of code before 55fb124 also counted the first "

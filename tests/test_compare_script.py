@@ -36,7 +36,7 @@ def test_the_merged_table_shows_every_tracker_with_its_code():
     summary = {"title": "t", "code_version": "new", "machine": "m", "threads": 1, "frames_per_clip": 0,
                "clips": CLIPS, "complete": True, "missing_clips": {}, "same_frames": {}, "skipped": {}, "runs": runs}
     md = compare.markdown(summary, rep)
-    assert "CSRT csrt-code on old box" in md and "drasiw new)" in md  # the machine where it differs
+    assert "CSRT csrt-code, drasiw new)" in md and "old box (CSRT); m (drasiw)" in md  # where each ran
     assert "| drasiw | 0.450 | 0.500 | 0.450 |" in md and "| CSRT | 0.500 | 0.550 | 0.500 |" in md
     assert md.index("| CSRT |") < md.index("| drasiw |")  # ordered by AUC
 
