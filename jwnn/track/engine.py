@@ -255,9 +255,12 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     time of the concurrent scans (the frames go to the device and the clips are initialised
     before). ``lanes=L`` instead ``vmap``-s the scan over chunks of ``L`` clips, run one after the
     other (the last chunk is filled up with copies of its first clip, whose results are dropped);
-    each clip is tracked as alone on the same grid (bit for bit with integer counts, the paper
-    preset; the default's float scores may be summed in another order under vmap). On 2 cores the
-    vmapped chunks are slower than the clips one after the other (bench_batch.py).
+    each clip is tracked as alone on the same grid: bit for bit with the paper preset; not always with
+    the default, whose float arithmetic XLA compiles differently under vmap. Found on 16 shared clips:
+    the grey of :func:`jwnn.encode.base.grey` (a weighted sum) is contracted into fused multiply-adds
+    in the single clip's step and not in the vmapped one, one census bit flips at davis_dance-twirl's
+    first frame, and 12 of the 16 clips part, from frames 1-34. On 2 cores the vmapped chunks are
+    slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
