@@ -259,7 +259,7 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     the default, whose float arithmetic XLA compiles differently under vmap. Found on 16 shared clips:
     the grey of :func:`jwnn.encode.base.grey` (a weighted sum) is contracted into fused multiply-adds
     in the single clip's step and not in the vmapped one, one census bit flips at davis_dance-twirl's
-    first frame, and 12 of the 16 clips part, from frames 1-34. On 2 cores the vmapped chunks are
+    first frame, and 10 of the 16 clips part, from frames 1-34. On 2 cores the vmapped chunks are
     slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
