@@ -256,11 +256,12 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     before). ``lanes=L`` instead ``vmap``-s the scan over chunks of ``L`` clips, run one after the
     other (the last chunk is filled up with copies of its first clip, whose results are dropped);
     each clip is tracked as alone on the same grid: bit for bit with the paper preset; not always with
-    the default, whose float arithmetic XLA compiles differently under vmap. Found on 16 shared clips:
-    the grey of :func:`jwnn.encode.base.grey` (a weighted sum) is contracted into fused multiply-adds
-    in the single clip's step and not in the vmapped one, one census bit flips at davis_dance-twirl's
-    first frame, and 10 of the 16 clips part, from frames 1-34. On 2 cores the vmapped chunks are
-    slower than the clips one after the other (bench_batch.py).
+    the default, whose float arithmetic XLA compiles differently under vmap. Found on 16 shared clips
+    (10 of them part, from frames 1-34): the grey of :func:`jwnn.encode.base.grey` (a weighted sum)
+    is contracted into fused multiply-adds in the single clip's step and not in the vmapped one, and
+    a census bit at an exact tie (grey = neighbour + threshold) flips at davis_dance-twirl's first
+    frame; with grey's products rounded apart the tie still comes out differently. On 2 cores the
+    vmapped chunks are slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
