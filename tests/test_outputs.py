@@ -66,3 +66,21 @@ def test_outputs_are_checked():
     assert as_outputs(None) == ALL_OUTPUTS and as_outputs("mask") == {"mask"}
     with pytest.raises(ValueError, match="unknown step outputs"):
         as_outputs(["box", "mental"])
+
+
+def test_summarize_scores_a_track_without_the_centres():
+    """A box-only track is scored (AUC, SR, precision); the TE of a centre it did not compute is NaN,
+    not an error and not the box centre's."""
+    from jwnn.track import summarize, track
+
+    clip = blob_clip(T=8, seed=4)
+    cfg = CONFIGS["default"]
+    full = summarize(track(clip, cfg, progress=False), clip)
+    for want, te, robust in ((BOX_ONLY, False, False), (("mi_centre",), True, False),
+                             (("mi_centre_robust",), False, True)):
+        m = summarize(track(clip, cfg, progress=False, outputs=want), clip)
+        for k in ("auc", "sr", "precision20", "ce"):
+            assert m[k] == full[k], (want, k)
+        assert (m["te"] == full["te"] and m["te_until_failure"] == full["te_until_failure"]) if te else \
+            (np.isnan(m["te"]) and np.isnan(m["te_until_failure"])), want
+        assert m["te_robust"] == full["te_robust"] if robust else np.isnan(m["te_robust"]), want

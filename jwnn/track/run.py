@@ -149,14 +149,21 @@ def track_batch(clips, config: TrackerConfig | None = None, outputs=None, keep_i
 
 
 def summarize(result: TrackResult, clip: Clip) -> dict:
-    """The metrics of DESIGN.md for a tracked clip (TE from the MI centre), plus fps."""
+    """The metrics of DESIGN.md for a tracked clip (TE from the MI centre), plus fps. A centre the
+    track did not compute (``outputs`` without ``"mi_centre"`` / ``"mi_centre_robust"``: an empty
+    ``[T, 0]`` field) gives NaN for its TE (``te`` and ``te_until_failure`` / ``te_robust``)."""
     from jwnn import metrics
 
     if result.frames < len(clip):  # the track ended at a frame that could not be read
         clip = clip.subclip(0, result.frames)
+    computed = lambda points: np.shape(points)[1:] == (2,)
+    mi = result.outputs.mi_centre
     out = metrics.summarize(result.boxes, clip.boxes, clip.valid, radius=metrics.SR_RADIUS,
-                            mi_centres=result.outputs.mi_centre, seconds=result.step_seconds)
-    out["te_robust"] = float(np.nanmean(np.where(
-        clip.valid, metrics.point_error(result.outputs.mi_centre_robust, clip.boxes), np.nan)))
+                            mi_centres=mi if computed(mi) else None, seconds=result.step_seconds)
+    if not computed(mi):  # metrics.summarize would measure TE from the box centre: not the MI's
+        out["te"] = out["te_until_failure"] = float("nan")
+    robust = result.outputs.mi_centre_robust
+    out["te_robust"] = float(np.nanmean(np.where(clip.valid, metrics.point_error(robust, clip.boxes), np.nan))
+                             ) if computed(robust) else float("nan")
     out["end_to_end_fps"] = result.end_to_end_fps
     return out
