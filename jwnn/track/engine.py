@@ -256,12 +256,14 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     before). ``lanes=L`` instead ``vmap``-s the scan over chunks of ``L`` clips, run one after the
     other (the last chunk is filled up with copies of its first clip, whose results are dropped);
     each clip is tracked as alone on the same grid: bit for bit with the paper preset; not always with
-    the default, whose float arithmetic XLA compiles differently under vmap. Found on 16 shared clips
-    (10 of them part, from frames 1-34): the grey of :func:`jwnn.encode.base.grey` (a weighted sum)
-    is contracted into fused multiply-adds in the single clip's step and not in the vmapped one, and
-    a census bit at an exact tie (grey = neighbour + threshold) flips at davis_dance-twirl's first
-    frame; with grey's products rounded apart the tie still comes out differently. On 2 cores the
-    vmapped chunks are slower than the clips one after the other (bench_batch.py).
+    the default. Found on 16 shared clips (10 of them part, from frames 1-34): the grey of
+    :func:`jwnn.encode.base.grey` (a weighted sum, read by the census code) is contracted into fused
+    multiply-adds in the single clip's step and not in the vmapped one, so a census bit at an exact
+    tie (grey = neighbour + threshold) flips at davis_dance-twirl's first frame. With grey's products
+    rounded apart (as :func:`jwnn.track.sampling.rounded` does for the read offsets) all 16 are bit
+    for bit, but the default's boxes then change on most clips, so that waits for its tables to be
+    rerun. On 2 cores the vmapped chunks are slower than the clips one after the other
+    (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
