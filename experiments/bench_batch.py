@@ -13,7 +13,8 @@ the clips' own grids), so they share one compiled step:
   clip alone, one after the other) vs all of them through ``scan_clips``: as concurrent scans
   (``concurrent``, its default: ``--threads`` at a time) and as the scan vmapped over chunks of
   ``--lanes`` clips and all at once (``vmapL``); total frames/s, the ratios to one clip alone, and
-  whether the batched boxes equal the clip's boxes alone;
+  whether the batched boxes equal the clip's boxes alone (every clip; ``scan_batch_parts_from_alone``
+  names those that do not);
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
   (all ``--repeats`` times, interleaved, the best of each reported; fps by :mod:`jwnn.timing`);
@@ -29,8 +30,9 @@ when the second core is free, and at ~1.05x when other work holds it. The vmappe
 integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
 0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
-frame (the batched step is several times slower than one clip's), and its float scores may be summed
-in another order under ``vmap`` (boxes can then differ from the clip alone after a near tie).
+frame (the batched step is several times slower than one clip's), and its boxes part from the clip
+alone (10 of the 16 clips with ``--lanes 2``, 15 all at once): XLA compiles its float arithmetic
+differently under ``vmap``, the census code's grey first (``jwnn.track.engine.scan_clips``' docstring).
 """
 from __future__ import annotations
 
@@ -107,7 +109,7 @@ def scan_runs(clips, config, grid, repeats, lanes, threads=None):
     """Total frames/s through the scan path, ``repeats`` times interleaved: one clip alone (clip 0),
     every clip alone one after the other, all of them as concurrent scans (``scan_clips``' default,
     ``threads`` at a time) and as vmapped chunks of each of ``lanes`` clips; and whether the batched
-    boxes equal each clip's alone (concurrent: every clip; vmapped: the first 4)."""
+    boxes equal each clip's alone, and the clips whose boxes do not (every clip, every way)."""
     from jwnn.track import engine
     from jwnn.track.tracker import BOX_ONLY
 
@@ -115,19 +117,20 @@ def scan_runs(clips, config, grid, repeats, lanes, threads=None):
     alone = lambda k: engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k])
     ref = [alone(k) for k in range(len(clips))]  # compiles; the reference boxes
     runs = {"one_clip": [], "alone_in_turn": [], "concurrent": [], **{f"vmap{L}": [] for L in lanes}}
-    same = {"concurrent": True, **{f"vmap{L}": True for L in lanes}}
+    parted = {"concurrent": set(), **{f"vmap{L}": set() for L in lanes}}  # clips whose boxes differ from alone
+    differ = lambda b: {clips[k].name for k, r in enumerate(ref) if not np.array_equal(r.outputs.box, b.outputs.box[k])}
     for _ in range(repeats):
         runs["one_clip"].append(alone(0).timing.fps)
         seq = [alone(k).timing for k in range(len(clips))]
         runs["alone_in_turn"].append(sum(t.stepped for t in seq) / sum(t.step_seconds for t in seq))
         b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, threads=threads)
         runs["concurrent"].append(b.timing.fps)
-        same["concurrent"] &= all(np.array_equal(r.outputs.box, b.outputs.box[k]) for k, r in enumerate(ref))
+        parted["concurrent"] |= differ(b)
         for L in lanes:
             b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
             runs[f"vmap{L}"].append(b.timing.fps)
-            same[f"vmap{L}"] &= all(np.array_equal(ref[k].outputs.box, b.outputs.box[k]) for k in range(min(len(clips), 4)))
-    return runs, same
+            parted[f"vmap{L}"] |= differ(b)
+    return runs, parted
 
 
 def batch_run(clips, config, grid, devices=None):
@@ -187,7 +190,7 @@ def main():
     config, clips, grid = setup(args)
     before = load_state()
     lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
-    runs, same = scan_runs(clips, config, grid, args.repeats, lanes, args.threads)
+    runs, parted = scan_runs(clips, config, grid, args.repeats, lanes, args.threads)
     best = {k: max(v) for k, v in runs.items()}
     scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
             **before, "usable_cores": usable_cores(),
@@ -199,7 +202,9 @@ def main():
             # repeat by repeat (the pairs ran next to each other): concurrent / alone in turn
             "concurrent_over_alone_per_repeat": [round(a / b, 3) for a, b in zip(runs["concurrent"], runs["alone_in_turn"])],
             "load_after": load_state()["load"],
-            "scan_batch_equals_alone": same, "scan_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
+            "scan_batch_equals_alone": {k: not v for k, v in parted.items()},
+            "scan_batch_parts_from_alone": {k: sorted(v) for k, v in parted.items() if v},
+            "scan_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
     if args.no_lanes:
         print(json.dumps(scan))
         return
