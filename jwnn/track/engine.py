@@ -261,10 +261,11 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     multiply-adds in the single clip's step and not in the vmapped one, so a census bit at an exact
     tie (grey = neighbour + threshold) flips at davis_dance-twirl's first frame. With grey's products
     rounded apart (as :func:`jwnn.track.sampling.rounded` does for the read offsets) all 16 are bit
-    for bit with ``lanes=2``, but with ``lanes=4`` or 16 13 of them still part (a second difference,
-    not yet found), and the default's own boxes change on most clips, so that waits for its tables to
-    be rerun. On 2 cores the vmapped chunks are slower than the clips one after the other
-    (bench_batch.py).
+    for bit with ``lanes=2``; with ``lanes=4`` or 16, 13 of them still part, because the score map's
+    float sum over the RAMs (:func:`jwnn.ram.table_map`) is then reduced in another order (blackswan,
+    frame 1: 141 of the 289 positions differ, by up to 3.6e-7). And the default's own boxes change on
+    most clips with the rounded grey, so that waits for its tables to be rerun. On 2 cores the
+    vmapped chunks are slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
     B, T = frames.shape[:2]
