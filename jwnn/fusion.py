@@ -14,14 +14,16 @@ whose two branches return it unchanged; the predicate only has to be unknown at 
 one is folded and the cond inlined). Under ``vmap`` a cond with a batched operand becomes a select,
 which XLA fuses again, so :func:`materialize` has its own batching rule: one cond over the whole
 batched array (measured: 16 of the default's address maps under ``vmap``, 8.9 ms with the select
-against 3.1 ms before the packing used it, and the cond brings them back).
+against 3.1 ms before the packing used it, and the cond brings them back). :func:`rounded` puts a
+float through the same barrier, so that what is added to it is its rounded value in every
+compilation (a multiply and an add are otherwise contracted into one fused multiply-add in some).
 """
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 
-__all__ = ["ENABLED", "materialize"]
+__all__ = ["ENABLED", "materialize", "rounded"]
 
 ENABLED = True  # False: materialize is the identity, read when a step is traced (experiments/bench_speed.py
 # measures what it saves, in one process: rebuild the trackers after changing it)
@@ -38,6 +40,21 @@ def materialize(x):
     if not ENABLED or x.size == 0:
         return x
     return _barrier(x)
+
+
+def rounded(x):
+    """``x`` (float32) computed into its own buffer (:func:`materialize` of its bits), so
+    that an addition after it adds the rounded value, as numpy does.
+
+    XLA's CPU backend lets LLVM contract a multiply and an add into one fused multiply-add (one
+    rounding instead of two), and whether it does depends on how the code around them is fused: the
+    same read ``pos + offset * cell`` then fell on the other side of a pixel edge in a ``lax.scan``
+    than in a single compiled step (the paper preset on davis_parkour, frame 19: one region row
+    81 against 80), and the two paths' boxes parted. With the product made first, every compilation
+    floors the same coordinate, the reference's. (With ``ENABLED = False``, a switch for measuring
+    the barriers, there is none here either.)"""
+    x = jnp.asarray(x, jnp.float32)
+    return jax.lax.bitcast_convert_type(materialize(jax.lax.bitcast_convert_type(x, jnp.int32)), jnp.float32)
 
 
 @jax.custom_batching.custom_vmap

@@ -36,7 +36,7 @@ def test_scan_gives_the_host_loops_boxes_bit_for_bit(cfg):
 def test_scan_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
     rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to
-    read row 80 in the host step and 81 in the scan (jwnn.track.sampling.rounded); the boxes then
+    read row 80 in the host step and 81 in the scan (jwnn.fusion.rounded); the boxes then
     parted by 300 px."""
     from jwnn.clips import load_clip
     lazy = load_clip(shared_clips / "davis_parkour")

@@ -260,7 +260,7 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     :func:`jwnn.encode.base.grey` (a weighted sum, read by the census code) is contracted into fused
     multiply-adds in the single clip's step and not in the vmapped one, so a census bit at an exact
     tie (grey = neighbour + threshold) flips at davis_dance-twirl's first frame. With grey's products
-    rounded apart (as :func:`jwnn.track.sampling.rounded` does for the read offsets) all 16 are bit
+    rounded apart (as :func:`jwnn.fusion.rounded` does for the read offsets) all 16 are bit
     for bit with ``lanes=2``; with ``lanes=4`` or 16, 13 of them still part, because the score map's
     float sum over the RAMs (:func:`jwnn.ram.table_map`) is then reduced in another order (blackswan,
     frame 1: 141 of the 289 positions differ, by up to 3.6e-7). And the default's own boxes change on

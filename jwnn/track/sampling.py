@@ -2,28 +2,12 @@
 segmenter's grid share."""
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn.fusion import materialize
+from jwnn.fusion import materialize, rounded
 
-__all__ = ["rounded", "sample_pixels", "sample_region"]
-
-
-def rounded(x):
-    """``x`` (float32) computed into its own buffer (:func:`jwnn.fusion.materialize` of its bits), so
-    that an addition after it adds the rounded value, as numpy does.
-
-    XLA's CPU backend lets LLVM contract a multiply and an add into one fused multiply-add (one
-    rounding instead of two), and whether it does depends on how the code around them is fused: the
-    same read ``pos + offset * cell`` then fell on the other side of a pixel edge in a ``lax.scan``
-    than in a single compiled step (the paper preset on davis_parkour, frame 19: one region row
-    81 against 80), and the two paths' boxes parted. With the product made first, every compilation
-    floors the same coordinate, the reference's. (With ``jwnn.fusion.ENABLED = False``, a switch for
-    measuring the barriers, there is none here either.)"""
-    x = jnp.asarray(x, jnp.float32)
-    return jax.lax.bitcast_convert_type(materialize(jax.lax.bitcast_convert_type(x, jnp.int32)), jnp.float32)
+__all__ = ["sample_pixels", "sample_region"]
 
 
 def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, rows=None, cols=None):
