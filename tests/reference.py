@@ -228,6 +228,19 @@ def ref_grey(rgb) -> float:
     return 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
 
 
+def ref_grey32(rgb) -> np.ndarray:
+    """Grey in float32 as numpy computes it: each product rounded, then ``(R w0 + G w1) + B w2``."""
+    rgb = np.asarray(rgb, np.float32)
+    w = [np.float32(v) for v in (0.299, 0.587, 0.114)]
+    return (rgb[..., 0] * w[0] + rgb[..., 1] * w[1]) + rgb[..., 2] * w[2]
+
+
+def ref_fixed_table_map(table, addr, scale) -> np.ndarray:
+    """The score map of ``table`` in fixed point: ``round(table * scale)`` summed as integers."""
+    fixed = np.round(np.asarray(table, np.float32) * np.float32(scale)).astype(np.int64)
+    return ref_table_map(fixed, addr).astype(np.int64)
+
+
 def ref_census(region, planes: int, threshold: float) -> np.ndarray:
     nbrs = [(0, 1), (1, 0), (1, 1), (1, -1), (0, -1), (-1, 0), (-1, -1), (-1, 1)][:planes]
     hr, wr = region.shape[:2]

@@ -380,6 +380,22 @@ def test_grey_matches_cv2(img):
     np.testing.assert_allclose(grey(img.astype(np.float32)), img @ np.array([0.299, 0.587, 0.114]), atol=1e-3)
 
 
+@PROP
+@given(hnp.arrays(np.uint8, st.tuples(st.integers(1, 3), st.integers(1, 12), st.integers(1, 12), st.just(3))))
+def test_grey_is_numpys_float32_bit_for_bit_in_every_compilation(imgs):
+    """grey's products are rounded apart: the same bits alone, compiled, vmapped and fused into a
+    comparison (XLA contracted the weighted sum into fused multiply-adds in some compilations)."""
+    from reference import ref_grey32
+
+    x = imgs.astype(np.float32)
+    ref = ref_grey32(x)
+    assert np.array_equal(np.asarray(grey(x)), ref)
+    assert np.array_equal(np.asarray(jax.jit(grey)(x)), ref)
+    assert np.array_equal(np.asarray(jax.jit(jax.vmap(grey))(x)), ref)
+    ties = jax.jit(lambda v: grey(v) > grey(jnp.roll(v, 1, 1)) + 0.5)(x)
+    assert np.array_equal(np.asarray(ties), ref > np.roll(ref, 1, 1) + np.float32(0.5))
+
+
 def bright_disc(seed, fg=(205, 200, 190), dark=False):
     region = textured(seed, lo=(50, 50, 50), hi=(110, 110, 110))
     if dark:

@@ -24,6 +24,8 @@ from typing import Callable, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jwnn.fusion import rounded
+
 
 class Geometry(NamedTuple):
     """Static (hashable) description of the search region.
@@ -163,11 +165,20 @@ def focus_box(geom: Geometry, alpha: float) -> tuple[int, int, int, int]:
 # colour helpers shared by several filters
 
 
+GREY_WEIGHTS = (0.299, 0.587, 0.114)
+
+
 def grey(region):
-    """``[..., 3]`` RGB -> ``[...]`` grey, ITU-R BT.601 weights as OpenCV (0.299 R + 0.587 G + 0.114 B)."""
+    """``[..., 3]`` RGB -> ``[...]`` grey, ITU-R BT.601 weights as OpenCV (0.299 R + 0.587 G + 0.114 B).
+
+    In float32 exactly as numpy computes it: each product rounded, then ``(R w0 + G w1) + B w2``.
+    Without the :func:`jwnn.fusion.rounded` barrier, XLA's CPU backend contracts the sum into fused
+    multiply-adds in some compilations and not in others (the single clip's step did, its ``vmap``
+    did not): a grey then differs by an ulp, a census comparison at a tie flips, and the vmapped
+    lanes of :func:`jwnn.track.engine.scan_clips` parted from the clip alone."""
     region = jnp.asarray(region, jnp.float32)
-    w = jnp.asarray([0.299, 0.587, 0.114], jnp.float32)
-    return jnp.sum(region * w, axis=-1)
+    r, g, b = (rounded(region[..., i] * jnp.float32(w)) for i, w in enumerate(GREY_WEIGHTS))
+    return (r + g) + b
 
 
 def grey_uint8(region):
