@@ -468,7 +468,11 @@ def table_map(table, addr) -> jax.Array:
     """``[2R+1, 2R+1]`` sum over RAMs of ``table[j, addr[j, dy, dx]]``: one flat gather.
 
     ``table [N, 2**n]`` holds any per-address value (a score, a log ratio of two memories, the
-    0/1 of ``counters > b``, which makes this the plain response map).
+    0/1 of ``counters > b``, which makes this the plain response map). An integer table's sum is
+    exact, so every compilation gives the same map; a float table's is rounded in the order XLA
+    reduces the RAM axis, which depends on the shapes around it (under ``vmap`` it changes with the
+    batch). The two-class tracker reads its scores in fixed point for that reason
+    (:func:`jwnn.track.memory.fixed_scores`).
     """
     return table_values(table, addr).sum(0)
 

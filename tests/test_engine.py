@@ -160,6 +160,34 @@ def test_batch_in_chunks_of_lanes_equals_all_at_once():
     assert jax.tree.leaves(threaded.state)[0].shape[0] == 3  # each clip's last state, clip axis first
 
 
+def test_default_vmapped_lanes_equal_each_clip_alone_on_real_clips(shared_clips):
+    """The default preset on four DAVIS clips, vmapped 2 and 4 at a time: each clip's boxes are
+    the clip's alone, bit for bit. They parted before grey's products were rounded apart (a census
+    tie at davis_dance-twirl's frame 0 came out otherwise under vmap) and before the score maps
+    were summed in fixed point (4 lanes reduced the float sum over the RAMs in another order:
+    davis_blackswan, frame 1)."""
+    from jwnn.clips import load_clip
+    from jwnn.evaluate.batch import common_retina, pad_into
+
+    names = ("davis_blackswan", "davis_dance-twirl", "davis_dog", "davis_parkour")
+    lazy = [load_clip(shared_clips / n) for n in names]
+    T = 8
+    H, W = max(c.frame_shape[0] for c in lazy), max(c.frame_shape[1] for c in lazy)
+    frames = np.zeros((len(lazy), T, H, W, 3), np.uint8)
+    for k, c in enumerate(lazy):
+        for t in range(T):
+            pad_into(frames[k, t], c.frame(t))
+    boxes = np.stack([c.first_box for c in lazy])
+    hw = np.array([c.frame_shape for c in lazy], np.float32)
+    cfg = TrackerConfig()
+    grid = common_retina(cfg, lazy, "median")
+    alone = engine.scan_clips(cfg, frames, boxes, grid=grid, frame_hw=hw, threads=1)
+    for lanes in (2, 4):
+        vmapped = engine.scan_clips(cfg, frames, boxes, grid=grid, frame_hw=hw, lanes=lanes)
+        parted = [n for k, n in enumerate(names) if not np.array_equal(alone.outputs.box[k], vmapped.outputs.box[k])]
+        assert not parted, (lanes, parted)
+
+
 def test_batched_step_scans_only_when_a_clip_is_lost_and_equals_vmap():
     from test_default_tracker import occlusion_clip
 

@@ -1,6 +1,7 @@
 """The default tracker's kernels against plain numpy references (hypothesis): the address map and
 table lookups of the two-class score, the two memories, the multi filter's codes, the probes'
 resampling of a scaled box, and the tile lattice of the scan."""
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -14,8 +15,8 @@ from jwnn.encode.multi import census_bits, colour_model, gradient_bits, likeliho
 from jwnn.mapping import make_mapping, make_window
 from jwnn.track import TrackerConfig, memory
 from jwnn.track.tracker import FIT_FLOOR, FIT_PAD, colour_extent, probes_for, sample_region
-from reference import (ref_colour_extent, ref_address_map, ref_census, ref_frequencies, ref_gradient, ref_score_table,
-                       ref_table_map)
+from reference import (ref_colour_extent, ref_address_map, ref_census, ref_fixed_table_map, ref_frequencies,
+                       ref_gradient, ref_score_table, ref_table_map)
 
 SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: keep the suite short
 
@@ -71,6 +72,37 @@ def test_two_class_memory_matches_numpy(k, num, n, rate, vote, seed):
     assert np.allclose(new.obj, ref_obj, atol=1e-6) and np.allclose(new.sur, ref_sur, atol=1e-6)
     table = memory.score_table(new, vote, eps=0.01, clip=3.0)  # (the same float32 inputs: no ties at the floor)
     assert np.allclose(table, ref_score_table(np.asarray(new.obj), np.asarray(new.sur), vote, 0.01, 3.0), atol=1e-5)
+
+
+@settings(**SETTINGS)
+@given(num=st.integers(1, 12), n=st.integers(1, 4), side=st.integers(1, 4), clip=st.floats(0.5, 6.0),
+       lanes=st.integers(1, 5), seed=st.integers(0, 10_000))
+def test_fixed_point_score_map_matches_numpy_in_every_batch(num, n, side, clip, lanes, seed):
+    """The two-class scores in fixed point: the map is numpy's integer sum, bit for bit, alone and
+    under vmap of any width (a float32 sum was reduced in an order that changed with the batch)."""
+    rng = np.random.default_rng(seed)
+    table = rng.uniform(-clip, clip, size=(lanes, num, 2**n)).astype(np.float32)
+    addr = rng.integers(0, 2**n, size=(lanes, num, side, side))
+    scale = memory.score_scale(num, clip)
+    assert scale == 2.0**memory.SCORE_FRACTION_BITS  # these sizes never come near int32's bound
+    fixed = memory.fixed_scores(table, scale)
+    assert fixed.dtype == jnp.int32
+    assert np.array_equal(fixed, np.round(table * np.float32(scale)).astype(np.int32))
+    ref = np.stack([ref_fixed_table_map(table[b], addr[b], scale) for b in range(lanes)])
+    assert np.array_equal(ram.table_map(fixed[0], jnp.asarray(addr[0])), ref[0])
+    batched = jax.jit(jax.vmap(ram.table_map))(fixed, jnp.asarray(addr))
+    assert np.array_equal(batched, ref)
+
+
+@settings(**SETTINGS)
+@given(num=st.integers(1, 10**7), clip=st.floats(0.0, 100.0))
+def test_score_scale_keeps_the_fixed_point_sum_inside_int32(num, clip):
+    scale = memory.score_scale(num, clip)
+    bits = np.log2(scale)
+    assert bits == int(bits) and 0 <= bits <= memory.SCORE_FRACTION_BITS
+    assert num * max(clip, 1.0) * scale < 2**31 or bits == 0
+    if bits < memory.SCORE_FRACTION_BITS:  # the largest scale that fits
+        assert num * max(clip, 1.0) * scale * 2 >= 2**31
 
 
 def test_score_table_rejects_unknown_vote():

@@ -255,16 +255,13 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     time of the concurrent scans (the frames go to the device and the clips are initialised
     before). ``lanes=L`` instead ``vmap``-s the scan over chunks of ``L`` clips, run one after the
     other (the last chunk is filled up with copies of its first clip, whose results are dropped);
-    each clip is tracked as alone on the same grid: bit for bit with the paper preset; not always with
-    the default. Found on 16 shared clips (10 of them part, from frames 1-34): the grey of
-    :func:`jwnn.encode.base.grey` (a weighted sum, read by the census code) is contracted into fused
-    multiply-adds in the single clip's step and not in the vmapped one, so a census bit at an exact
-    tie (grey = neighbour + threshold) flips at davis_dance-twirl's first frame. With grey's products
-    rounded apart (as :func:`jwnn.fusion.rounded` does for the read offsets) all 16 are bit
-    for bit with ``lanes=2``; with ``lanes=4`` or 16, 13 of them still part, because the score map's
-    float sum over the RAMs (:func:`jwnn.ram.table_map`) is then reduced in another order (blackswan,
-    frame 1: 141 of the 289 positions differ, by up to 3.6e-7). And the default's own boxes change on
-    most clips with the rounded grey, so that waits for its tables to be rerun. On 2 cores the
+    each clip is tracked as alone on the same grid, bit for bit, with the paper preset and the default
+    (all 16 of bench_batch.py's shared clips with ``lanes=2, 4, 16``). That holds because no float
+    in the step is rounded in a way that depends on the compilation: grey's weighted sum has its
+    products rounded apart (:func:`jwnn.encode.base.grey`; it was contracted into fused multiply-adds
+    in the single clip's step and not under ``vmap``, and a census bit at a tie flipped), and the
+    default's score maps sum the RAMs' scores in fixed point (:func:`jwnn.track.memory.fixed_scores`;
+    a float sum was reduced in another order under a wider ``vmap``). On 2 cores the
     vmapped chunks are slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)

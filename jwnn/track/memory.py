@@ -64,4 +64,32 @@ def score_table(mem: TwoClass, vote: str = "ratio", eps: float = 0.01, clip: flo
     raise ValueError(f"vote must be one of {VOTES}; got {vote!r}")
 
 
-__all__ = ["TwoClass", "VOTES", "frequencies", "init", "learn", "update", "score_table"]
+SCORE_FRACTION_BITS = 16
+
+
+def score_scale(num: int, clip: float) -> float:
+    """The fixed-point scale of :func:`fixed_scores` for ``num`` RAMs of scores bounded by ``clip``:
+    ``2**16`` (a step of 1.5e-5), or the largest power of two below it for which the sum of ``num``
+    scores cannot overflow int32."""
+    bound = num * max(float(clip), 1.0)
+    bits = SCORE_FRACTION_BITS
+    while bits > 0 and bound * 2.0 ** bits >= 2.0 ** 31:
+        bits -= 1
+    return 2.0 ** bits
+
+
+def fixed_scores(table, scale: float) -> jax.Array:
+    """``table`` in fixed point: ``round(table * scale)`` as int32.
+
+    A window's score is the sum of its RAMs' scores. Summed as integers it is exact, in any order,
+    so every compilation of the step gives the same score map: the single clip's step, its
+    ``lax.scan`` and the ``vmap`` over 2, 4 or 16 clips. In float32 XLA reduced the RAM axis in an
+    order that changes with the batch: the default's map on davis_blackswan's frame 1 differed in
+    141 of its 289 positions (up to 3.6e-7) under a ``vmap`` of 4 clips, and the boxes parted. The
+    integer sum is also the faster one on this CPU (a float reduce is not vectorised, as that would
+    reorder it)."""
+    return jnp.round(jnp.asarray(table, jnp.float32) * jnp.float32(scale)).astype(jnp.int32)
+
+
+__all__ = ["TwoClass", "VOTES", "SCORE_FRACTION_BITS", "frequencies", "init", "learn", "update", "score_table",
+           "score_scale", "fixed_scores"]

@@ -283,6 +283,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
     strength = min(config.init_repeats, config.cap)
     dtype = jnp.dtype(config.counter_dtype)
     num, locs = mapping.num_rams, 2**config.n
+    score_scale = memory.score_scale(num, config.score_clip)  # two-class scores in fixed point
     side = 2 * R + 1
     factors = jnp.asarray([p.factor for p in probes], jnp.float32)  # [K, 2]
     strides = jnp.asarray([p.stride for p in probes], jnp.float32)  # [K]
@@ -307,15 +308,18 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         return jax.lax.dynamic_slice(bits, start, shape)
 
     def score_table(counters):
+        """The two-class scores in fixed point (int32; :func:`memory.fixed_scores`): the maps'
+        sums over the RAMs are then exact, the same in every compilation."""
         if two_class:
-            return memory.score_table(counters, config.vote, config.eps, config.score_clip)
+            return memory.fixed_scores(memory.score_table(counters, config.vote, config.eps, config.score_clip),
+                                       score_scale)
         return None
 
     def look(counters, table, bits, stride):
         """One probe's score map ``[side, side]`` and what training needs from it."""
         if two_class:
             addr = ram.address_map(bits, windows[stride], weights)  # [N, side, side]
-            return ram.table_map(table, addr), addr
+            return ram.table_map(table, addr).astype(jnp.float32) * jnp.float32(1.0 / score_scale), addr
         rm = ram.response_map(counters, bits, windows[stride], weights, config.threshold)
         return rm.counts, None
 
@@ -383,7 +387,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         """``[N]`` each RAM's vote for a window: its score (two-class) or whether it answers (single)."""
         addr = ram.addresses(win, mapping)
         if two_class:
-            return ram.table_values(table, addr)
+            return ram.table_values(table, addr).astype(jnp.float32) * jnp.float32(1.0 / score_scale)
         return (ram.table_values(counters, addr) > config.threshold).astype(jnp.float32)
 
     def surroundings(addr, by, bx, score):
