@@ -161,8 +161,9 @@ def markdown(summary: dict, rep: dict) -> str:
              f"../shared/clips, {summary['frames_per_clip'] or 'every'} frame(s) each. fps = frames / seconds "
              "inside `update` (decoding and `init` excluded; runs of code before 55fb124 also counted the first "
              "updates' compilation, later ones follow jwnn.timing's rule, compilation apart), "
-             "measured on a shared 2-core machine under heavy load (several processes per core, this run at "
-             "nice 15): lower bounds, and noisy between trackers run at different times.", "", state, "",
+             "measured on a shared 2-core machine, each tracker when it ran (the full run under heavy load, "
+             "several processes a core at nice 15; trackers rerun with --keep at their own time): lower "
+             "bounds, and noisy between trackers run at different times.", "", state, "",
              "## Overall (means over each tracker's completed clips)", ""]
     order = sorted(rep, key=lambda t: -(rep[t]["_overall"].get("auc") or 0))
     lines += table({t: rep[t] for t in order})
