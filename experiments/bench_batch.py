@@ -30,9 +30,10 @@ when the second core is free, and at ~1.05x when other work holds it. The vmappe
 integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
 0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
-frame (the batched step is several times slower than one clip's), and its boxes part from the clip
-alone (10 of the 16 clips with ``--lanes 2``, 15 all at once): XLA compiles its float arithmetic
-differently under ``vmap``, the census code's grey first (``jwnn.track.engine.scan_clips``' docstring).
+frame (the batched step is several times slower than one clip's). Its boxes are the clips' alone
+too, every clip with ``--lanes 2, 4`` and all at once, since grey's products are rounded apart and the
+score maps are summed in fixed point (before, 10 of the 16 parted with ``--lanes 2`` and 15 all at
+once: ``jwnn.track.engine.scan_clips``' docstring).
 """
 from __future__ import annotations
 
