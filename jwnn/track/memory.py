@@ -20,6 +20,7 @@ Every function is pure; one table lookup serves both memories (the table is buil
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -67,11 +68,17 @@ def score_table(mem: TwoClass, vote: str = "ratio", eps: float = 0.01, clip: flo
 SCORE_FRACTION_BITS = 16
 
 
-def score_scale(num: int, clip: float) -> float:
-    """The fixed-point scale of :func:`fixed_scores` for ``num`` RAMs of scores bounded by ``clip``:
-    ``2**16`` (a step of 1.5e-5), or the largest power of two below it for which the sum of ``num``
-    scores cannot overflow int32."""
-    bound = num * max(float(clip), 1.0)
+def score_bound(vote: str = "ratio", eps: float = 0.01, clip: float = 4.0) -> float:
+    """The largest ``|score|`` of :func:`score_table`: 1 for ``hit``; for ``ratio`` the clip, or the
+    log ratio of a frequency of 1 against 0, ``log((1 + eps) / eps)``, when that is smaller."""
+    return 1.0 if vote == "hit" else min(float(clip), math.log((1.0 + eps) / eps))
+
+
+def score_scale(num: int, bound: float) -> float:
+    """The fixed-point scale of :func:`fixed_scores` for ``num`` RAMs of scores at most ``bound``
+    (:func:`score_bound`): ``2**16`` (a step of 1.5e-5), or the largest power of two below it for
+    which the sum of ``num`` scores cannot overflow int32."""
+    bound = num * max(float(bound), 1.0)
     bits = SCORE_FRACTION_BITS
     while bits > 0 and bound * 2.0 ** bits >= 2.0 ** 31:
         bits -= 1
@@ -92,4 +99,4 @@ def fixed_scores(table, scale: float) -> jax.Array:
 
 
 __all__ = ["TwoClass", "VOTES", "SCORE_FRACTION_BITS", "frequencies", "init", "learn", "update", "score_table",
-           "score_scale", "fixed_scores"]
+           "score_bound", "score_scale", "fixed_scores"]

@@ -283,7 +283,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
     strength = min(config.init_repeats, config.cap)
     dtype = jnp.dtype(config.counter_dtype)
     num, locs = mapping.num_rams, 2**config.n
-    score_scale = memory.score_scale(num, config.score_clip)  # two-class scores in fixed point
+    score_scale = memory.score_scale(num, memory.score_bound(config.vote, config.eps, config.score_clip))
     side = 2 * R + 1
     factors = jnp.asarray([p.factor for p in probes], jnp.float32)  # [K, 2]
     strides = jnp.asarray([p.stride for p in probes], jnp.float32)  # [K]
