@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _levers import DEFAULT_CLIPS, REPO, code_version
 from jwnn import atomic, metrics, settings
+from jwnn.errors import JwnnError
 from jwnn.clips import list_clips, load_clip
 from jwnn.track import TrackerConfig, track
 
@@ -95,12 +96,14 @@ def main():
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
-    configs = {"default": TrackerConfig()}
-    for v in args.variant:
-        configs[v] = settings.config(v.split(","), TrackerConfig())  # a bad setting fails here, before any run
-    paths = list_clips(args.clips)
+    try:  # a bad setting or clip folder: one line, before any run
+        configs = {"default": TrackerConfig()} | {v: settings.config(v.split(","), TrackerConfig())
+                                                  for v in args.variant}
+        paths = list_clips(args.clips)
+    except JwnnError as e:
+        raise SystemExit(f"noise.py: {e}") from None
     if not paths:
-        raise SystemExit(f"no clips in {args.clips}")
+        raise SystemExit(f"noise.py: no clips in {args.clips}")
     clips = []
     for p in paths:
         c = load_clip(p)

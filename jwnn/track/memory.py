@@ -98,5 +98,10 @@ def fixed_scores(table, scale: float) -> jax.Array:
     return jnp.round(jnp.asarray(table, jnp.float32) * jnp.float32(scale)).astype(jnp.int32)
 
 
+def from_fixed(values, scale: float) -> jax.Array:
+    """Fixed-point ``values`` (sums of :func:`fixed_scores`) back to float32 scores."""
+    return values.astype(jnp.float32) * jnp.float32(1.0 / scale)
+
+
 __all__ = ["TwoClass", "VOTES", "SCORE_FRACTION_BITS", "frequencies", "init", "learn", "update", "score_table",
-           "score_bound", "score_scale", "fixed_scores"]
+           "score_bound", "score_scale", "fixed_scores", "from_fixed"]

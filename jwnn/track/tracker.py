@@ -319,7 +319,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         """One probe's score map ``[side, side]`` and what training needs from it."""
         if two_class:
             addr = ram.address_map(bits, windows[stride], weights)  # [N, side, side]
-            return ram.table_map(table, addr).astype(jnp.float32) * jnp.float32(1.0 / score_scale), addr
+            return memory.from_fixed(ram.table_map(table, addr), score_scale), addr
         rm = ram.response_map(counters, bits, windows[stride], weights, config.threshold)
         return rm.counts, None
 
@@ -387,7 +387,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         """``[N]`` each RAM's vote for a window: its score (two-class) or whether it answers (single)."""
         addr = ram.addresses(win, mapping)
         if two_class:
-            return ram.table_values(table, addr).astype(jnp.float32) * jnp.float32(1.0 / score_scale)
+            return memory.from_fixed(ram.table_values(table, addr), score_scale)
         return (ram.table_values(counters, addr) > config.threshold).astype(jnp.float32)
 
     def surroundings(addr, by, bx, score):
