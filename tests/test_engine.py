@@ -2,6 +2,7 @@
 bit (paper and default), a vmapped batch gives each clip's boxes alone, and every fps follows the one
 timing rule (jwnn.timing) on a fake timer."""
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -186,6 +187,32 @@ def test_default_vmapped_lanes_equal_each_clip_alone_on_real_clips(shared_clips)
         vmapped = engine.scan_clips(cfg, frames, boxes, grid=grid, frame_hw=hw, lanes=lanes)
         parted = [n for k, n in enumerate(names) if not np.array_equal(alone.outputs.box[k], vmapped.outputs.box[k])]
         assert not parted, (lanes, parted)
+
+
+def test_default_step_vmapped_16_wide_with_every_output_equals_the_clip_alone(shared_clips):
+    """The lane scheduler's step (every output, ``vmap`` over 16 lanes: ``jwnn.evaluate.batch`` on
+    one device) gives the clip's own positions, bit for bit. Before the scale probes' sizes were
+    rounded apart (``size * factor``, then ``size - size_p``), the single clip's step contracted
+    the product and the difference into one fused multiply-add and the 16-wide step did not:
+    davis_horsejump-high parted at frame 1 by one ulp, and on the sharded batch 4 devices against 1
+    differed by 3e-5 px."""
+    from jwnn.clips import load_clip
+    from jwnn.track.tracker import build
+
+    clip = load_clip(shared_clips / "davis_horsejump-high")
+    cfg = TrackerConfig()
+    box = np.asarray(clip.first_box, np.float32)
+    trk = build(cfg, cfg.retina_for(box[2:]))
+    B, frames = 16, [clip.frame(t) for t in range(3)]
+    lanes = lambda a: jnp.broadcast_to(jnp.asarray(a), (B,) + np.shape(a))
+    hw = np.asarray(clip.frame_shape, np.float32)
+    states = jax.vmap(trk.init)(lanes(frames[0]), lanes(box), lanes(hw))
+    state = trk.init(frames[0], box, hw)
+    vstep = jax.jit(jax.vmap(trk.step))
+    for t in (1, 2):
+        states, _ = vstep(states, lanes(frames[t]))
+        state, _ = trk.step(state, frames[t])
+        assert all(np.array_equal(np.asarray(p), np.asarray(state.pos)) for p in states.pos), t
 
 
 def test_batched_step_scans_only_when_a_clip_is_lost_and_equals_vmap():
