@@ -26,14 +26,18 @@ Prints one JSON line. The CPU may be shared with other work: the figures are ind
 
 Measured (2 cores, 16 clips x 40 frames padded to 854 x 640): one clip's scan keeps one core busy
 (CPU time / wall time 0.99), so the concurrent scans run at up to ~1.8x the clips alone in turn
-when the second core is free, and at ~1.05x when other work holds it. The vmapped scans: the paper preset's
+when the second core is free, and at ~1.05x when other work holds it (at 1407974, an idle VM,
+``--no-lanes --repeats 7``: 1.52x median repeat by repeat, 1.33x-1.92x; clip 0 alone is about 1.6x
+cheaper a frame than the average clip, so against it alone the batch is 1.07x). The vmapped scans: the paper preset's
 integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
 0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
 frame (the batched step is several times slower than one clip's). Its boxes are the clips' alone
 too, every clip with ``--lanes 2, 4`` and all at once, since grey's products are rounded apart and the
 score maps are summed in fixed point (before, 10 of the 16 parted with ``--lanes 2`` and 15 all at
-once: ``jwnn.track.engine.scan_clips``' docstring).
+once: ``jwnn.track.engine.scan_clips``' docstring). The lane scheduler's batch on 4 devices equals
+the batch on 1 and each clip alone since the scale probes' sizes are rounded apart (1407974; before,
+the 16-wide step parted from the clip alone by an ulp, 3e-5 px).
 """
 from __future__ import annotations
 

@@ -261,7 +261,11 @@ def scan_clips(config, frames, boxes, outputs=None, grid=None, frame_hw=None, la
     products rounded apart (:func:`jwnn.encode.base.grey`; it was contracted into fused multiply-adds
     in the single clip's step and not under ``vmap``, and a census bit at a tie flipped), and the
     default's score maps sum the RAMs' scores in fixed point (:func:`jwnn.track.memory.fixed_scores`;
-    a float sum was reduced in another order under a wider ``vmap``). On 2 cores the
+    a float sum was reduced in another order under a wider ``vmap``), and the scale probes' sizes
+    are rounded apart before the offset of their box is taken (the single clip's step had contracted
+    ``size - size * factor`` into a fused multiply-add, a 16-wide ``vmap`` with every output had not:
+    the lane scheduler of :mod:`jwnn.evaluate.batch`, whose batch on 4 devices was 3e-5 px from the
+    batch on 1). On 2 cores the
     vmapped chunks are slower than the clips one after the other (bench_batch.py).
     """
     frames = _check_frames(frames, 5)
