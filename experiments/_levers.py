@@ -47,7 +47,8 @@ def store_name(cfg: TrackerConfig) -> str:
     return f"levers-{config_key(cfg)}"
 
 
-def _summary(res, clip) -> dict:
+def summary(res, clip) -> dict:
+    """A track's scores against its clip's truth: :data:`KEYS` (R = 10) and, on the dough clip, per phase."""
     m = metrics.summarize(res.boxes, clip.boxes, clip.valid, radius=metrics.SR_RADIUS,
                           mi_centres=res.outputs.mi_centre, seconds=res.step_seconds)
     out = {k: float(m[k]) for k in KEYS}
@@ -93,7 +94,7 @@ def run_configs(configs: dict[str, TrackerConfig], clips_dir: Path = DEFAULT_CLI
         for name, cfg, tracker in todo:
             try:
                 res = track(clip, cfg, progress=False, keep_images=False)
-                rec = _summary(res, clip) | {"config": cfg.to_dict(), "settings_hash": hashes[tracker],
+                rec = summary(res, clip) | {"config": cfg.to_dict(), "settings_hash": hashes[tracker],
                                              "timing": res.timing.record()}
                 out[name][clip_name] = runner.write_result(store, tracker, clip, res.boxes, rec)
             except Exception as e:  # noqa: BLE001 - recorded, the rest go on

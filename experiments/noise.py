@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _levers import DEFAULT_CLIPS, REPO, code_version
-from jwnn import atomic, metrics, settings
+from _levers import DEFAULT_CLIPS, REPO, code_version, summary
+from jwnn import atomic, settings
 from jwnn.errors import JwnnError
 from jwnn.clips import list_clips, load_clip
 from jwnn.track import TrackerConfig, track
@@ -51,9 +51,9 @@ def shifted(clip, dx: float, dy: float):
 
 
 def score(res, clip) -> dict:
-    m = metrics.summarize(res.boxes, clip.boxes, clip.valid, radius=metrics.SR_RADIUS,
-                          mi_centres=res.outputs.mi_centre)
-    return {k: float(m[k]) for k in KEYS}
+    """The scores of one start: :data:`KEYS` of the ablation's :func:`_levers.summary`."""
+    s = summary(res, clip)
+    return {k: s[k] for k in KEYS}
 
 
 def spread(runs: dict[str, dict[str, dict]]) -> dict:

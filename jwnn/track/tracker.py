@@ -440,11 +440,14 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         start = state.pos + state.velocity
         looks = []
         for p in probes:  # static: one score map per probe, every one a compiled gather
-            # the product rounded apart: otherwise XLA contracts it and ``state.size - size_p`` below
-            # into one fused multiply-add in some compilations (the single clip's step) and not in
-            # others (16 lanes under vmap), and their positions part by an ulp
-            size_p = rounded(state.size * jnp.asarray(p.factor, jnp.float32)) if p.factor != (1.0, 1.0) else state.size
-            pos_p = start + (state.size - size_p) / 2 if p.factor != (1.0, 1.0) else start
+            if p.factor != (1.0, 1.0):
+                # the product rounded apart: otherwise XLA contracts it and ``state.size - size_p``
+                # into one fused multiply-add in some compilations (the single clip's step) and not
+                # in others (16 lanes under vmap), and their positions part by an ulp
+                size_p = rounded(state.size * jnp.asarray(p.factor, jnp.float32))
+                pos_p = start + (state.size - size_p) / 2
+            else:
+                size_p, pos_p = state.size, start
             bits, fstate_p, cell = binarise(state.fstate, frame, pos_p, size_p, state.frame_hw, p.stride)
             score, addr = look(state.counters, table, bits, p.stride)
             looks.append((pos_p, size_p, cell, bits, fstate_p, score, addr))
