@@ -34,6 +34,23 @@ def test_scan_gives_the_host_loops_boxes_bit_for_bit(cfg):
     assert auto.path == "scan" and np.array_equal(auto.boxes, host.boxes) and auto.outputs.mental.shape == (10, 0)
 
 
+def test_the_compiled_scan_never_copies_a_frame_out_of_the_clip():
+    """The default's step hands its frame to lax.cond branches (the lost-target scan, the segmenter's
+    update); a conditional's operand is a buffer, so a scan over ``frames[t]`` copied the whole frame
+    every step (0.1 ms at 480 x 854). The scan reads frame t in place (FrameOf): no instruction of the
+    compiled scan makes an array of one frame's shape."""
+    clip = blob_clip(T=6, seed=1)
+    frames = jnp.asarray(clip.frames[1:])
+    trk, state = engine.start(TrackerConfig(), clip.frame(0), clip.first_box)
+    exe, _ = engine._compiled_scan(trk, state, frames, False)
+    frame_shape = "u8[" + ",".join(map(str, frames.shape[1:])) + "]"
+    made = [ln.strip()[:160] for ln in exe.as_text().splitlines()
+            if "=" in ln and ln.split("=", 1)[1].strip().startswith(frame_shape) and "parameter(" not in ln]
+    assert made == [], made
+    assert np.array_equal(track(clip, TrackerConfig(), progress=False, keep_images=False, path="scan").boxes,
+                          track(clip, TrackerConfig(), progress=False, keep_images=False, path="host").boxes)
+
+
 def test_scan_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
     rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to

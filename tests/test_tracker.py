@@ -10,7 +10,7 @@ from jwnn.clips.clip import Clip
 from jwnn.encode.base import Geometry
 from jwnn.mapping import make_mapping
 from jwnn.track import TrackerConfig, build, start, summarize, track
-from jwnn.track.sampling import sample_pixels
+from jwnn.track.sampling import FrameOf, sample_pixels
 from jwnn.track.tracker import sample_region
 from reference import ref_centre_of_mass, ref_forget, ref_mental_image, ref_response_map
 
@@ -107,6 +107,22 @@ def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py
     region, inside = sample_region(jnp.asarray(frame), *args)
     ref, ref_in = sample_region(jnp.asarray(frame, jnp.float32), *args)  # the float path: mean of float reads
     assert region.dtype == jnp.float32 and np.array_equal(np.asarray(region), np.asarray(ref))
+    assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), t=st.integers(0, 3), s=st.integers(1, 3), py=st.floats(-20, 40),
+       px=st.floats(-20, 50), cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
+def test_frame_of_a_clip_reads_the_pixels_of_that_frame(seed, t, s, py, px, cy, cx):
+    """The scan path's in-place frame (FrameOf: frame t of the clip, never sliced out) reads exactly
+    the pixels of frames[t], in the clamped border rows and columns too."""
+    frames = np.random.default_rng(seed).integers(0, 256, size=(4, 37, 45, 3)).astype(np.uint8)
+    args = (jnp.asarray([py, px], jnp.float32), jnp.asarray([cy, cx], jnp.float32), jnp.array([37.0, 45.0]),
+            (9, 11), 2, s)
+    read = jax.jit(lambda f, k, *a: sample_pixels(FrameOf(f, k), *a[:3], (9, 11), 2, s))
+    pix, inside = read(jnp.asarray(frames), jnp.int32(t), *args[:3])
+    ref, ref_in = sample_pixels(jnp.asarray(frames[t]), *args)
+    assert pix.dtype == jnp.uint8 and np.array_equal(np.asarray(pix), np.asarray(ref))
     assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
 
 

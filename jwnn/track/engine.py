@@ -6,8 +6,9 @@
   It compiles the step before the first frame, so every :meth:`Stepper.step` is timed without
   compilation, and keeps the :class:`~jwnn.timing.Timing` of the clip.
 - :func:`scan_clip`: frames already in memory ``[T, H, W, 3]``, the whole clip as one ``lax.scan``
-  over the step: no host round trip a frame; the same boxes bit for bit as the host loop
-  (tests/test_engine.py).
+  over the step: no host round trip a frame, and each frame read in place from the clip
+  (:class:`~jwnn.track.sampling.FrameOf`, never sliced out and copied); the same boxes bit for bit
+  as the host loop (tests/test_engine.py).
 - :func:`scan_clips`: ``B`` clips of one frame size, length and retina grid: each clip its own scan,
   several at once from threads (bit for bit each clip alone), or the scan ``vmap``-ed over chunks
   of clips (``lanes=``).
@@ -40,6 +41,7 @@ from jwnn.clips.clip import Clip
 from jwnn.errors import FrameError
 from jwnn.timing import now
 from jwnn.track.config import TrackerConfig
+from jwnn.track.sampling import FrameOf
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build, mask_shape, start
 
 AXIS = "clips"  # the mesh axis the lanes are sharded over
@@ -154,11 +156,14 @@ def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
         return _SCANS[key], 0.0
     t0 = timing.now()
 
+    # the step reads frame t in place (FrameOf): a scan over frames[t] copied each frame whole
     def run(s, fs):
-        return jax.lax.scan(trk.step, s, fs)
+        return jax.lax.scan(lambda st, t: trk.step(st, FrameOf(fs, t)), s, jnp.arange(fs.shape[0]))
 
     def run_batched(s, fs):  # [B, T, ...] frames: a scan over time of the batched step, clip axis first again
-        s, outs = jax.lax.scan(trk.batch_step, s, jnp.swapaxes(fs, 0, 1))
+        b = fs.shape[0]
+        s, outs = jax.lax.scan(lambda st, t: trk.batch_step(st, FrameOf(fs, jnp.full(b, t))), s,
+                               jnp.arange(fs.shape[1]))
         return s, jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), outs)
 
     fn = run_batched if batched and trk.batch_step is not None else jax.vmap(run) if batched else run

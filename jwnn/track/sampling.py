@@ -1,17 +1,48 @@
 """Resampling the frame to cells: the one read of frame pixels that the tracker's retina and the
-segmenter's grid share."""
+segmenter's grid share, from a frame ``[H, W, 3]`` or from frame ``t`` of a clip in memory
+(:class:`FrameOf`)."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jwnn.fusion import materialize, rounded
 
-__all__ = ["sample_pixels", "sample_region"]
+__all__ = ["FrameOf", "sample_pixels", "sample_region"]
+
+
+class FrameOf(NamedTuple):
+    """Frame ``t`` of the frames ``[T, H, W, 3]``, read in place: what the scan path
+    (:mod:`jwnn.track.engine`) gives the step instead of ``frames[t]``. The step hands its frame to
+    ``lax.cond`` branches (the lost-target scan, the segmenter's update), and a conditional's operands
+    are buffers: a sliced frame was copied whole every frame (1.2 MB at 480 x 854, about 0.1 ms),
+    the clip itself is not. The reads are :func:`sample_pixels`'s, the same pixels as from ``frames[t]``."""
+
+    frames: jax.Array  # [T, H, W, 3]
+    t: jax.Array  # int32 scalar
+
+    @property
+    def shape(self) -> tuple:
+        """One frame's shape ``(H, W, 3)``."""
+        return self.frames.shape[1:]
+
+    @property
+    def dtype(self):
+        return self.frames.dtype
+
+    def rows(self, iy):
+        """The whole rows ``iy`` (in ``0..H-1``) of frame ``t``: ``[len(iy), W, 3]``."""
+        T, H = self.frames.shape[:2]
+        flat = self.frames.reshape(T * H, *self.frames.shape[2:])  # a bitcast, not a copy
+        return jnp.take(flat, self.t * H + iy, axis=0, mode="clip")
 
 
 def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, rows=None, cols=None):
-    """The nearest-pixel reads of :func:`sample_region`, in the frame's dtype: ``[Hr * s, Wr * s, 3]``
+    """The nearest-pixel reads of :func:`sample_region` from ``frame`` (``[H, W, 3]`` or a
+    :class:`FrameOf`), in the frame's dtype: ``[Hr * s, Wr * s, 3]``
     (``s = samples`` reads per cell side, at the sub-cell centres, clamped to the frame) and the
     ``[Hr, Wr]`` inside-mask of the cells. ``rows`` / ``cols`` (static cell indices, default all):
     only those cells' reads, ``[len(rows) * s, len(cols) * s, 3]``, the same pixels as the full
@@ -36,7 +67,8 @@ def sample_pixels(frame, pos, cell, frame_hw, region_cells, margin, samples, row
 
     iy, in_y = axis(pos[0], oy, frame_hw[0], frame.shape[0])
     ix, in_x = axis(pos[1], ox, frame_hw[1], frame.shape[1])
-    lines = jnp.take(frame, iy, axis=0, mode="clip")  # [hr*s, W, 3] whole rows: memcpy-like
+    # [hr*s, W, 3] whole rows: memcpy-like
+    lines = frame.rows(iy) if isinstance(frame, FrameOf) else jnp.take(frame, iy, axis=0, mode="clip")
     return jnp.take(lines, ix, axis=1, mode="clip"), in_y[:, None] & in_x[None, :]
 
 
