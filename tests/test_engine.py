@@ -37,7 +37,7 @@ def test_scan_gives_the_host_loops_boxes_bit_for_bit(cfg):
 def test_the_compiled_scan_never_copies_a_frame_out_of_the_clip():
     """The default's step hands its frame to lax.cond branches (the lost-target scan, the segmenter's
     update); a conditional's operand is a buffer, so a scan over ``frames[t]`` copied the whole frame
-    every step (0.1 ms at 480 x 854). The scan reads frame t in place (FrameOf): no instruction of the
+    every step (1.2 MB at 480 x 854). The scan reads frame t in place (FrameOf): no instruction of the
     compiled scan makes an array of one frame's shape."""
     clip = blob_clip(T=6, seed=1)
     frames = jnp.asarray(clip.frames[1:])
