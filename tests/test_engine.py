@@ -44,8 +44,14 @@ def test_the_compiled_scan_never_copies_a_frame_out_of_the_clip():
     trk, state = engine.start(TrackerConfig(), clip.frame(0), clip.first_box)
     exe, _ = engine._compiled_scan(trk, state, frames, False)
     frame_shape = "u8[" + ",".join(map(str, frames.shape[1:])) + "]"
-    made = [ln.strip()[:160] for ln in exe.as_text().splitlines()
-            if "=" in ln and ln.split("=", 1)[1].strip().startswith(frame_shape) and "parameter(" not in ln]
+    made, fused = [], False
+    for ln in exe.as_text().splitlines():
+        if ln.endswith("{") and not ln.startswith(" "):  # a computation; a fused one's values are not buffers
+            fused = ln.lstrip("%").startswith(("fused_computation", "wrapped_"))
+        elif not fused and "=" in ln:
+            value = ln.split("=", 1)[1].strip()
+            if value.startswith(frame_shape) and not any(op in value for op in ("parameter(", "bitcast(")):
+                made.append(ln.strip()[:160])
     assert made == [], made
     assert np.array_equal(track(clip, TrackerConfig(), progress=False, keep_images=False, path="scan").boxes,
                           track(clip, TrackerConfig(), progress=False, keep_images=False, path="host").boxes)
