@@ -119,7 +119,7 @@ def test_frame_of_a_clip_reads_the_pixels_of_that_frame(seed, t, s, py, px, cy, 
     frames = np.random.default_rng(seed).integers(0, 256, size=(4, 37, 45, 3)).astype(np.uint8)
     args = (jnp.asarray([py, px], jnp.float32), jnp.asarray([cy, cx], jnp.float32), jnp.array([37.0, 45.0]),
             (9, 11), 2, s)
-    read = jax.jit(lambda f, k, *a: sample_pixels(FrameOf(f, k), *a[:3], (9, 11), 2, s))
+    read = jax.jit(lambda f, k, *a: sample_pixels(FrameOf(f, k), *a, *args[3:]))  # the grid, margin, reads static
     pix, inside = read(jnp.asarray(frames), jnp.int32(t), *args[:3])
     ref, ref_in = sample_pixels(jnp.asarray(frames[t]), *args)
     assert pix.dtype == jnp.uint8 and np.array_equal(np.asarray(pix), np.asarray(ref))
