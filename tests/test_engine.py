@@ -57,6 +57,30 @@ def test_the_compiled_scan_never_copies_a_frame_out_of_the_clip():
                           track(clip, TrackerConfig(), progress=False, keep_images=False, path="host").boxes)
 
 
+@pytest.mark.parametrize("T", [3, 6, 13, "davis_dog"])
+def test_the_segmenter_as_a_stream_of_its_own_gives_the_steps_masks_bit_for_bit(T, request):
+    """``scan_clip(streams=True)``: the box tracker's scan in SEG_CHUNKS chunks (the last chunk's tail
+    gated off: 6 frames step 5 in chunks of 2; 13 step 12 in chunks of 3, none gated; 3 frames are too
+    few to cut and take the one scan), the segmenter a chunk behind it on a second thread: every
+    output, the masks and the last state, the segmenter's model included, are the scan's with the
+    segmenter inside the step, bit for bit."""
+    from jwnn.clips import load_clip
+    from jwnn.track.tracker import EVAL_OUTPUTS
+    if isinstance(T, str):
+        lazy = load_clip(request.getfixturevalue("shared_clips") / T)
+        clip = Clip(lazy.name, lazy.load_all()[:30], lazy.boxes[:30], lazy.valid[:30])
+    else:
+        clip = blob_clip(T=T, seed=3)
+    for outputs in (EVAL_OUTPUTS, None):
+        inside = engine.scan_clip(TrackerConfig(), clip.frames, clip.first_box, outputs, streams=False)
+        beside = engine.scan_clip(TrackerConfig(), clip.frames, clip.first_box, outputs, streams=True)
+        assert beside.outputs.mask.shape == (len(clip), 128, 128) and beside.timing.frames == len(clip)
+        for f, a, b in zip(inside.outputs._fields, inside.outputs, beside.outputs):
+            assert np.array_equal(a, b), f
+        for a, b in zip(jax.tree.leaves(inside.state), jax.tree.leaves(beside.state)):
+            assert np.array_equal(a, b)
+
+
 def test_scan_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
     rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to

@@ -8,7 +8,8 @@
 - :func:`scan_clip`: frames already in memory ``[T, H, W, 3]``, the whole clip as one ``lax.scan``
   over the step: no host round trip a frame, and each frame read in place from the clip
   (:class:`~jwnn.track.sampling.FrameOf`, never sliced out and copied); the same boxes bit for bit
-  as the host loop (tests/test_engine.py).
+  as the host loop (tests/test_engine.py). With the object mask asked for and a second core free,
+  the segmenter runs as a stream of its own a chunk behind the tracker (:func:`_scan_streams`).
 - :func:`scan_clips`: ``B`` clips of one frame size, length and retina grid: each clip its own scan,
   several at once from threads (bit for bit each clip alone), or the scan ``vmap``-ed over chunks
   of clips (``lanes=``).
@@ -40,6 +41,7 @@ from jwnn import timing
 from jwnn.clips.clip import Clip
 from jwnn.errors import FrameError
 from jwnn.timing import now
+from jwnn.track import segment
 from jwnn.track.config import TrackerConfig
 from jwnn.track.sampling import FrameOf
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build, mask_shape, start
@@ -203,17 +205,105 @@ def _tracker_for(config, boxes, grid, outputs) -> DRASiWTracker:
     return build(config, tuple(grid), outputs)
 
 
-def _scan(trk, state, first, rest_frames, T, clips, compile_s) -> tuple:
+def _to_device(frames) -> tuple:
+    """``(frames on the device, the seconds that took)``: the scan path's decode time."""
     t0 = timing.now()
-    rest = jax.device_put(rest_frames)
-    rest.block_until_ready()
-    decode_s = timing.now() - t0
+    on = jax.device_put(frames)
+    on.block_until_ready()
+    return on, timing.now() - t0
+
+
+def _scan(trk, state, first, rest_frames, T, clips, compile_s) -> tuple:
+    rest, decode_s = _to_device(rest_frames)
     exe, c = _compiled_scan(trk, state, rest, rest.ndim == 5)
     t0 = timing.now()
     state, outs = exe(state, rest)
     outs = jax.block_until_ready(outs)
     step_s = timing.now() - t0
     return state, fetch(first), fetch(outs), timing.Timing(T, step_s, compile_s + c, decode_s, "scan", clips)
+
+
+# ----------------------------------------------------------------------------- the segmenter as a stream of its own
+SEG_CHUNKS = 4  # the two-stream scan cuts a clip into this many chunks: the segmenter masks chunk k
+# while the tracker steps chunk k + 1
+
+
+def _gated(body, n: int, t0, length: int, carry, empty):
+    """``lax.scan`` of ``body(carry, t) -> (carry, out)`` over ``t = t0 .. t0 + length - 1``; the
+    steps at ``t >= n`` (past the clip's last frame: the last chunk's tail) keep the carry and give
+    ``empty()``, so every chunk is one compiled shape."""
+    def gated(c, t):
+        return jax.lax.cond(t < n, lambda: body(c, t), lambda: (c, empty()))
+    return jax.lax.scan(gated, carry, t0 + jnp.arange(length))
+
+
+def _compiled_streams(box_trk: DRASiWTracker, cells: int, threshold: float, state, model, frames, chunk: int):
+    """``((tracker chunk, segmenter chunk) executables, compile seconds)`` of the two-stream scan
+    (cached per tracker, segmenter, shapes): the box tracker's steps of frames ``t0 .. t0 + chunk - 1``
+    from a state, and the segmenter's (:func:`jwnn.track.segment.follow`) on those frames and their
+    boxes from a model."""
+    key = (box_trk, cells, threshold, frames.shape, frames.dtype.str, chunk)
+    if key in _SCANS:
+        return _SCANS[key], 0.0
+    t0 = timing.now()
+    n = frames.shape[0]
+    out_shape = jax.eval_shape(lambda s, fs: box_trk.step(s, FrameOf(fs, jnp.int32(0)))[1], state, frames)
+    no_output = lambda: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), out_shape)
+
+    def track_chunk(s, fs, start):
+        return _gated(lambda st, t: box_trk.step(st, FrameOf(fs, t)), n, start, chunk, s, no_output)
+
+    def segment_chunk(m, fs, hw, boxes, learned, start):
+        def body(mm, t):
+            mask, mm = segment.follow(mm, FrameOf(fs, t), boxes[t - start], hw, cells, threshold, learned[t - start])
+            return mm, mask
+        return _gated(body, n, start, chunk, m, lambda: jnp.zeros((cells, cells), bool))
+
+    start = jnp.int32(0)
+    tex = jax.jit(track_chunk).lower(state, frames, start).compile()
+    boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
+    learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
+    sex = jax.jit(segment_chunk).lower(model, frames, state.frame_hw, boxes, learned, start).compile()
+    if len(_SCANS) >= 16:
+        _SCANS.pop(next(iter(_SCANS)))
+    _SCANS[key] = (tex, sex)
+    return (tex, sex), timing.now() - t0
+
+
+def _scan_streams(box_trk, cells: int, threshold: float, state, first, rest_frames, T, compile_s) -> tuple:
+    """:func:`_scan` with the segmenter as a stream of its own: the box tracker's scan in
+    :data:`SEG_CHUNKS` chunks, each chunk's masks made from its boxes on a second thread while the
+    tracker steps the next chunk. One clip's scan keeps about one core busy, so the segmenter's
+    work runs beside it on another; the masks and the model are those of the segmenter inside the
+    step, bit for bit (nothing the tracker does reads the segmenter). ``state.seg``: the
+    segmenter's first model (the state is the full tracker's; the box tracker's has ``seg=()``)."""
+    rest, decode_s = _to_device(rest_frames)
+    n = T - 1
+    chunk = -(-n // SEG_CHUNKS)
+    model, state = state.seg, state._replace(seg=())
+    (tex, sex), c = _compiled_streams(box_trk, cells, threshold, state, model, rest, chunk)
+    held, hw = {"model": model}, state.frame_hw  # (not the later chunks' state: it would wait for them)
+
+    def masks_of(out, start):  # the segmenter's chunks run one after the other on one thread
+        held["model"], masks = sex(held["model"], rest, hw, out.box, out.learned, start)
+        return jax.block_until_ready(masks)
+
+    t0 = timing.now()
+    outs, pending = [], []
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        for k in range(-(-n // chunk)):  # SEG_CHUNKS chunks, or fewer when the last would be empty
+            start = jnp.int32(k * chunk)
+            state, out = tex(state, rest, start)
+            outs.append(out)
+            pending.append(pool.submit(masks_of, out, start))
+        masks = [p.result() for p in pending]
+    outs = jax.block_until_ready(outs)
+    model = jax.block_until_ready(held["model"])
+    step_s = timing.now() - t0
+    cat = lambda *xs: None if xs[0] is None else np.concatenate([np.asarray(x) for x in xs])[:n]
+    outs = StepOutput(*[cat(*f) for f in zip(*outs)])._replace(mask=cat(*masks))
+    return (state._replace(seg=model), fetch(first), outs,
+            timing.Timing(T, step_s, compile_s + c, decode_s, "scan"))
 
 
 def usable_cores() -> int:
@@ -224,11 +314,14 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> ScanRun:
+def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None, streams: bool | None = None) -> ScanRun:
     """Track frames ``[T, H, W, 3]`` from ``box`` on frame 0, frames 1..T-1 as one ``lax.scan``.
 
     ``grid``: the retina grid (default ``config.retina_for(box)``); ``frame_hw``: the real frame
-    size when the frames are padded (:func:`jwnn.evaluate.batch.pad_into`)."""
+    size when the frames are padded (:func:`jwnn.evaluate.batch.pad_into`). ``streams``: run the
+    pixel-colour segmenter (the mask) as a stream of its own on a second core, behind the tracker
+    (:func:`_scan_streams`; the same outputs bit for bit); default: when the mask is asked for and
+    a second core is free."""
     frames = _check_frames(frames, 4)
     T = frames.shape[0]
     t0 = timing.now()
@@ -239,7 +332,14 @@ def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None) -> Sc
         state = trk.init(frames[0], np.asarray(box, np.float32), frame_hw)
     first = trk.output(state)
     jax.block_until_ready(first)
-    state, first, outs, t = _scan(trk, state, first, frames[1:], T, 1, timing.now() - t0)
+    if streams is None:  # a second core is free (see scan_clips: one clip's scan keeps about one busy)
+        streams = usable_cores() >= 2
+    if streams and "mask" in trk.outputs and config.mask_cells > 0 and T > SEG_CHUNKS:  # the segmenter's mask
+        box_trk = build(config, trk.retina, trk.outputs - {"mask"})
+        state, first, outs, t = _scan_streams(box_trk, config.mask_cells, config.mask_posterior, state, first,
+                                              frames[1:], T, timing.now() - t0)
+    else:
+        state, first, outs, t = _scan(trk, state, first, frames[1:], T, 1, timing.now() - t0)
     return ScanRun(join_first(first, outs, T), state, t, trk.retina)
 
 

@@ -40,7 +40,7 @@ from jwnn.track.sampling import sample_pixels, sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
            "UPDATE_STRIDE", "SegModel", "grid_of", "grid_sample", "n_bins", "colour_key", "bins_of_key", "colour_bins",
-           "densities", "densities_of", "init", "posterior", "segment", "update"]
+           "densities", "densities_of", "init", "posterior", "segment", "update", "follow"]
 
 BINS = (32, 8, 8)  # joint HSV bins (hue, saturation, value) of the segmenter's colour model
 RGB_LEVELS = 16  # and joint RGB bins, this many levels a channel (0: the HSV histogram alone)
@@ -253,3 +253,13 @@ def update(model: SegModel, frame, pos, size, frame_hw, cells, mask, idx, inside
         return SegModel(new[0], new[1])
 
     return jax.lax.cond(jnp.asarray(learn, bool), learned, lambda: model)
+
+
+def follow(model: SegModel, frame, box, frame_hw, cells, threshold: float, learn):
+    """One frame of the segmenter over the tracker's output box ``(x, y, w, h)``: ``(mask, the model
+    after this frame)``, :func:`segment` then :func:`update`. The tracker's step runs it on its own
+    box; the scan path can also run it as a stream of its own behind the tracker
+    (:mod:`jwnn.track.engine`), since nothing the tracker does reads the segmenter."""
+    pos, size = jnp.stack([box[1], box[0]]), jnp.stack([box[3], box[2]])
+    mask, idx, inside = segment(model, frame, pos, size, frame_hw, cells, threshold)
+    return mask, update(model, frame, pos, size, frame_hw, cells, mask, idx, inside, learn)

@@ -431,9 +431,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
 
     def masked(new, out, frame):
         """The segmenter's mask over the output box, and its model after this frame."""
-        pos, size = jnp.stack([out.box[1], out.box[0]]), jnp.stack([out.box[3], out.box[2]])
-        mask, idx, inside = segment.segment(new.seg, frame, pos, size, new.frame_hw, seg_cells, config.mask_posterior)
-        seg = segment.update(new.seg, frame, pos, size, new.frame_hw, seg_cells, mask, idx, inside, out.learned)
+        mask, seg = segment.follow(new.seg, frame, out.box, new.frame_hw, seg_cells, config.mask_posterior, out.learned)
         return new._replace(seg=seg), out._replace(mask=mask)
 
     def follow(state, frame, table):
