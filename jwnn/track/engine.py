@@ -151,12 +151,20 @@ class HostRun(NamedTuple):
 _SCANS: dict = {}
 
 
-def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
-    """``(executable, compile seconds)`` of the scan over ``frames`` (cached per tracker, shapes)."""
-    key = (trk, frames.shape, frames.dtype.str, batched)
+def _cached(key, make):
+    """``(make(), compile seconds)``, kept in :data:`_SCANS` under ``key`` (the 16 latest; 0 s when cached)."""
     if key in _SCANS:
         return _SCANS[key], 0.0
     t0 = timing.now()
+    made = make()
+    if len(_SCANS) >= 16:
+        _SCANS.pop(next(iter(_SCANS)))
+    _SCANS[key] = made
+    return made, timing.now() - t0
+
+
+def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
+    """``(executable, compile seconds)`` of the scan over ``frames`` (cached per tracker, shapes)."""
 
     # the step reads frame t in place (FrameOf): a scan over frames[t] copied each frame whole
     def run(s, fs):
@@ -169,11 +177,7 @@ def _compiled_scan(trk: DRASiWTracker, state, frames, batched: bool):
         return s, jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), outs)
 
     fn = run_batched if batched and trk.batch_step is not None else jax.vmap(run) if batched else run
-    exe = jax.jit(fn).lower(state, frames).compile()
-    if len(_SCANS) >= 16:
-        _SCANS.pop(next(iter(_SCANS)))
-    _SCANS[key] = exe
-    return exe, timing.now() - t0
+    return _cached((trk, frames.shape, frames.dtype.str, batched), lambda: jax.jit(fn).lower(state, frames).compile())
 
 
 def _check_frames(frames, ndim: int) -> np.ndarray:
@@ -242,15 +246,11 @@ def _compiled_streams(box_trk: DRASiWTracker, cells: int, threshold: float, stat
     (cached per tracker, segmenter, shapes): the box tracker's steps of frames ``t0 .. t0 + chunk - 1``
     from a state, and the segmenter's (:func:`jwnn.track.segment.follow`) on those frames and their
     boxes from a model."""
-    key = (box_trk, cells, threshold, frames.shape, frames.dtype.str, chunk)
-    if key in _SCANS:
-        return _SCANS[key], 0.0
-    t0 = timing.now()
     n = frames.shape[0]
-    out_shape = jax.eval_shape(lambda s, fs: box_trk.step(s, FrameOf(fs, jnp.int32(0)))[1], state, frames)
-    no_output = lambda: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), out_shape)
 
-    def track_chunk(s, fs, start):
+    def track_chunk(s, fs, start):  # traced only when compiled (not on a cached call)
+        out_shape = jax.eval_shape(lambda st: box_trk.step(st, FrameOf(fs, start))[1], s)
+        no_output = lambda: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), out_shape)
         return _gated(lambda st, t: box_trk.step(st, FrameOf(fs, t)), n, start, chunk, s, no_output)
 
     def segment_chunk(m, fs, hw, boxes, learned, start):
@@ -259,15 +259,14 @@ def _compiled_streams(box_trk: DRASiWTracker, cells: int, threshold: float, stat
             return mm, mask
         return _gated(body, n, start, chunk, m, lambda: jnp.zeros((cells, cells), bool))
 
-    start = jnp.int32(0)
-    tex = jax.jit(track_chunk).lower(state, frames, start).compile()
-    boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
-    learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
-    sex = jax.jit(segment_chunk).lower(model, frames, state.frame_hw, boxes, learned, start).compile()
-    if len(_SCANS) >= 16:
-        _SCANS.pop(next(iter(_SCANS)))
-    _SCANS[key] = (tex, sex)
-    return (tex, sex), timing.now() - t0
+    def make():
+        start = jnp.int32(0)
+        boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
+        learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
+        return (jax.jit(track_chunk).lower(state, frames, start).compile(),
+                jax.jit(segment_chunk).lower(model, frames, state.frame_hw, boxes, learned, start).compile())
+
+    return _cached((box_trk, cells, threshold, frames.shape, frames.dtype.str, chunk), make)
 
 
 def _scan_streams(box_trk, cells: int, threshold: float, state, first, rest_frames, T, compile_s) -> tuple:
