@@ -391,15 +391,16 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             return memory.from_fixed(ram.table_values(table, addr), score_scale)
         return (ram.table_values(counters, addr) > config.threshold).astype(jnp.float32)
 
-    def surroundings(addr, by, bx, score):
-        """``[K, N]`` addresses of the surroundings windows: the ring and the distractor peaks."""
+    def trained_windows(by, bx, score):
+        """``[1 + K]`` flat map positions of the windows a learned frame trains on: the chosen one
+        (the object), then the surroundings: the ring and the distractor peaks."""
         ys, xs = _ring(by, bx, ring_d, side)
-        picks = [addr[:, ys, xs].T]  # [8, N]
+        picks = [jnp.stack([by * side + bx]), ys * side + xs]
         if config.distractors:
             far = (jnp.abs(yy - by) > 2) | (jnp.abs(xx - bx) > 2)
             _, idx = jax.lax.top_k(jnp.where(far, score, -jnp.inf).reshape(-1), config.distractors)
-            picks.append(addr.reshape(num, -1)[:, idx].T)  # [D, N]
-        return jnp.concatenate(picks, 0)
+            picks.append(idx)
+        return jnp.concatenate(picks).astype(jnp.int32)
 
     def init(frame, box, frame_hw=None):
         frame = jnp.asarray(frame)
@@ -497,11 +498,11 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
             win = centre_window(pick(3), dy, dx, s)
         else:  # probes of several strides: slice each probe's own window, keep the chosen one
             win = jnp.stack([centre_window(lk[3], dy, dx, p.stride) for lk, p in zip(looks, probes)])[k]
-        if two_class:
-            addr = looks[0][6] if len(probes) == 1 else jnp.stack([lk[6] for lk in looks])[k]  # [N, side, side]
-            obj = addr[:, by, bx]  # [N] the chosen window's addresses
-            trained = memory.update(state.counters, obj[None], surroundings(addr, by, bx, score),
-                                    config.rate, config.surround_rate)
+        if two_class:  # the trained windows' addresses, read from the chosen probe's address map
+            at = trained_windows(by, bx, score)
+            picked = [lk[6].reshape(num, -1)[:, at].T for lk in looks]  # [1 + K, N] of each probe
+            picked = picked[0] if len(probes) == 1 else jnp.stack(picked)[k]  # not the stacked maps (MBs)
+            trained = memory.update(state.counters, picked[:1], picked[1:], config.rate, config.surround_rate)
             counters = jax.tree.map(lambda a, b: jnp.where(learned, a, b), trained, state.counters)
         else:
             trained = policy(state.counters, ram.addresses(win, mapping), config.cap, strength)
