@@ -1,6 +1,7 @@
 """Speed of the DRASiW core: the 441-position response map, forget + mental image, vmap over 32, and
 the multi-map kernels (K = 2 memories on one region; R = 3 regions x K = 2 memories) beside the same
-maps computed by separate calls.
+maps computed by separate calls, and the default tracker's map (address map + score table gather),
+its addresses built four to a uint32 against bit by bit (``two_class_map_*``: the fastest of 5 rounds).
 
 Prints one JSON line. Compare across commits on the same machine; the numpy figure is a plain
 vectorised numpy implementation of the same response map, run in the same process.
@@ -47,6 +48,27 @@ def setup(n, seed=0):
     return m, win, region, M
 
 
+def two_class_map(reps: int) -> dict:
+    """The default tracker's map (TrackerConfig(): a 16 x 16 retina of the ``multi`` filter's bits,
+    n = 6, R = 8, one fixed-point score table): the address map, then one table gather. Timed with
+    the addresses built four to a word (``method="bytes"``, the tracker's) and bit by bit (``"bits"``)."""
+    from jwnn.track import TrackerConfig
+    cfg = TrackerConfig()
+    shape = (cfg.max_cells, cfg.max_cells, cfg.make_filter().bits_per_cell)
+    m = make_mapping(shape, cfg.n, cfg.seed, cfg.completion)
+    win = make_window(m, cfg.radius, cfg.stride)
+    rng = np.random.default_rng(2)
+    bits = jnp.asarray(rng.integers(0, 2, win.region_shape).astype(np.uint8))
+    table = jnp.asarray(rng.integers(-2**20, 2**20, (m.num_rams, 2**cfg.n)).astype(np.int32))
+    fs = {method: jax.jit(lambda t, b, method=method: ram.table_map(t, ram.address_map(b, win, m.weights, method)))
+          for method in ("bytes", "bits")}
+    assert np.array_equal(np.asarray(fs["bytes"](table, bits)), np.asarray(fs["bits"](table, bits)))
+    got = {method: sorted(round_medians_ms(f, table, bits, rounds=5, reps=max(10, reps // 4)))
+           for method, f in fs.items()}
+    return {"two_class_map_shape": [*shape, cfg.n, cfg.radius], "two_class_map_ms": got["bytes"][0],
+            "two_class_map_bits_ms": got["bits"][0], "two_class_map_speedup": got["bits"][0] / got["bytes"][0]}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=200)
@@ -91,6 +113,7 @@ def main():
             out["two_maps_ms"] = median_ms(two, M2, bb[0], reps=args.reps)
             out["regions3_memories2_ms"] = median_ms(grid, M2, R3, reps=max(20, args.reps // 2))
             out["six_maps_ms"] = median_ms(six, M2, R3, reps=max(20, args.reps // 2))
+    out.update(two_class_map(args.reps))
     out["speedup"] = out["numpy_response_map_ms"] / out["response_map_ms"]
     out["single_fps"] = 1e3 / out["response_map_ms"]
     out["vmap32_fps"] = 32 * 1e3 / out["vmap32_ms"]

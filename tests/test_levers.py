@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from jwnn import ram
 from jwnn.encode import make_filter
@@ -22,8 +22,11 @@ SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: kee
 
 
 @settings(**SETTINGS)
-@given(h=st.integers(2, 6), w=st.integers(2, 6), b=st.integers(1, 3), n=st.integers(1, 8),
-       radius=st.integers(0, 3), stride=st.integers(1, 3), seed=st.integers(0, 10_000))
+@given(h=st.integers(2, 6), w=st.integers(2, 6), b=st.integers(1, 3), n=st.integers(1, 10),
+       radius=st.integers(0, 15), stride=st.integers(1, 3), seed=st.integers(0, 10_000))
+@example(h=4, w=5, b=3, n=8, radius=15, stride=1, seed=3)  # bytes full, 31 positions: 8 words of 4
+@example(h=4, w=5, b=3, n=6, radius=8, stride=1, seed=4)  # the default tracker's n and R
+@example(h=4, w=5, b=3, n=10, radius=2, stride=2, seed=5)  # n > 8: int32 addresses, bit by bit
 def test_address_map_matches_numpy(h, w, b, n, radius, stride, seed):
     shape = (h, w, b) if b > 1 else (h, w)
     n = min(n, h * w * b)
@@ -38,6 +41,12 @@ def test_address_map_matches_numpy(h, w, b, n, radius, stride, seed):
     plain = ram.window_addresses(jnp.asarray(region), jnp.asarray(window.index), jnp.asarray(mapping.weights))
     side = 2 * radius + 1
     assert np.array_equal(addr, np.asarray(plain).T.reshape(-1, side, side))
+    if n > 8:  # the byte addresses hold n <= 8 bits
+        with pytest.raises(ValueError, match="n <= 8"):
+            ram.address_map(jnp.asarray(region), window, mapping.weights, method="bytes")
+    else:  # four to a word (the default for n <= 8) and bit by bit agree
+        bits = ram.address_map(jnp.asarray(region), window, mapping.weights, method="bits")
+        assert addr.dtype == np.uint8 and np.array_equal(addr, np.asarray(bits))
 
 
 @settings(**SETTINGS)
