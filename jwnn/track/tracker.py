@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jwnn import mental, ram
-from jwnn.fusion import rounded
+from jwnn.fusion import materialize, rounded
 from jwnn.track import memory
 from jwnn.track import segment
 from jwnn.track.mask import cell_mask_of
@@ -310,10 +310,11 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
 
     def score_table(counters):
         """The two-class scores in fixed point (int32; :func:`memory.fixed_scores`): the maps'
-        sums over the RAMs are then exact, the same in every compilation."""
+        sums over the RAMs are then exact, the same in every compilation. Computed into its own
+        buffer: fused into the maps' gathers, the clip, scale and rounding ran for every read."""
         if two_class:
-            return memory.fixed_scores(memory.score_table(counters, config.vote, config.eps, config.score_clip),
-                                       score_scale)
+            return materialize(memory.fixed_scores(
+                memory.score_table(counters, config.vote, config.eps, config.score_clip), score_scale))
         return None
 
     def look(counters, table, bits, stride):
