@@ -534,26 +534,28 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
         spacing = (2 * R * c + 1) * cell  # [2] px covered by one tile's window positions
         tiles_yx = jnp.maximum(jnp.ceil(state.frame_hw / spacing), 1.0).astype(jnp.int32)  # [2]
         total = tiles_yx[0] * tiles_yx[1]
-        looks = []
-        for k in range(config.scan_tiles):
-            i = (state.lost_frames * config.scan_tiles + k) % total
+
+        def tile(i):  # the i-th tile of the lattice: its box, its region's bits, its score map
             centre = (jnp.stack([i // tiles_yx[1], i % tiles_yx[1]]).astype(jnp.float32) + 0.5) \
                 * state.frame_hw / tiles_yx.astype(jnp.float32)
             pos_k = centre - state.size / 2
             bits, _, _ = binarise(state.fstate, frame, pos_k, state.size, state.frame_hw, c)
             score, _ = look(state.counters, table, bits, c)
-            looks.append((pos_k, bits, score.astype(jnp.float32)))
-        maps = jnp.stack([lk[2] for lk in looks])  # [tiles, side, side]
+            return pos_k, bits, score.astype(jnp.float32)
+
+        # this frame's tiles, one look vmapped over them: [tiles, 2], [tiles, Hr, Wr(, B)], [tiles, side, side]
+        poses, tile_bits, maps = jax.vmap(tile)((state.lost_frames * config.scan_tiles
+                                                 + jnp.arange(config.scan_tiles, dtype=jnp.int32)) % total)
         flat = jnp.argmax(maps.reshape(-1))
         k, rest = flat // (side * side), flat % (side * side)
         by, bx = rest // side, rest % side
         dy, dx = by - R, bx - R
         best = maps.reshape(-1)[flat]
         found = (best >= config.reacquire * state.reference) & (best > usual_best)
-        pos_k = jnp.stack([lk[0] for lk in looks])[k]
+        pos_k = poses[k]
         limit = jnp.maximum(state.frame_hw - state.size, 0.0)
         jump = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)
-        win = jnp.stack([centre_window(lk[1], dy, dx, c) for lk in looks])[k]
+        win = centre_window(tile_bits[k], dy, dx, c)
         return found, jump, maps[k], jnp.stack([dy, dx]).astype(jnp.int32), win, best
 
     def not_lost(state, frame, usual_best, table):
