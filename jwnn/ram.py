@@ -484,9 +484,9 @@ def _byte_addresses(words, places, side: int):
     """``[N, side, side]`` uint8 addresses (n <= 8) from the packed words ``[n, N, dy]`` of
     :func:`address_map`, four window positions at a time (SWAR): the nibble of positions
     ``4g .. 4g + 3`` of each tuple bit is spread to the four bytes of one uint32, at the bit's place
-    in the address, so a word holds four whole addresses. A quarter of the ops of building each
-    address bit by bit and a quarter of the bytes written (measured: the 289-position map of the
-    default tracker's retina 15 % faster, the address part 3x)."""
+    in the address, so a word holds four whole addresses: 6 ops a tuple bit for four addresses
+    against 4 for each one bit by bit, and a quarter of the bytes written (measured: the default
+    tracker's 289-position map 1.15-1.25x faster, ``bench_core.py``'s ``two_class_map_speedup``)."""
     groups = -(-side // 4)
     shifts = jnp.arange(groups, dtype=jnp.uint32) * 4
     acc = None
