@@ -333,9 +333,9 @@ def scan_clip(config, frames, box, outputs=None, grid=None, frame_hw=None, strea
     jax.block_until_ready(first)
     if streams is None:  # a second core is free (see scan_clips: one clip's scan keeps about one busy)
         streams = usable_cores() >= 2
-    if streams and "mask" in trk.outputs and config.mask_cells > 0 and T > SEG_CHUNKS:  # the segmenter's mask
+    if streams and trk.seg_cells and T > SEG_CHUNKS:  # the step's mask is the segmenter's
         box_trk = build(config, trk.retina, trk.outputs - {"mask"})
-        state, first, outs, t = _scan_streams(box_trk, config.mask_cells, config.mask_posterior, state, first,
+        state, first, outs, t = _scan_streams(box_trk, trk.seg_cells, config.mask_posterior, state, first,
                                               frames[1:], T, timing.now() - t0)
     else:
         state, first, outs, t = _scan(trk, state, first, frames[1:], T, 1, timing.now() - t0)

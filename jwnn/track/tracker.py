@@ -136,6 +136,7 @@ class DRASiWTracker(NamedTuple):
     jittable: bool  # False when the filter runs on the host (GrabCut, via pure_callback)
     outputs: frozenset = ALL_OUTPUTS  # the optional StepOutput fields its step computes
     batch_step: Callable | None = None  # batch_step(states, frames): ``step`` over a leading clip axis
+    seg_cells: int = 0  # the pixel-colour segmenter's grid when its step makes the mask (0: no segmenter)
 
 
 def _confidence(counts):
@@ -599,7 +600,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
                             states, frames)
 
     return DRASiWTracker(config, (h, w), jax.jit(init), jax.jit(step), jax.jit(output), filt.jittable, outputs,
-                         batch_step)
+                         batch_step, seg_cells)
 
 
 def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
