@@ -232,13 +232,19 @@ SEG_CHUNKS = 4  # the two-stream scan cuts a clip into this many chunks: the seg
 # while the tracker steps chunk k + 1
 
 
-def _gated(body, n: int, t0, length: int, carry, empty):
-    """``lax.scan`` of ``body(carry, t) -> (carry, out)`` over ``t = t0 .. t0 + length - 1``; the
-    steps at ``t >= n`` (past the clip's last frame: the last chunk's tail) keep the carry and give
-    ``empty()``, so every chunk is one compiled shape."""
-    def gated(c, t):
-        return jax.lax.cond(t < n, lambda: body(c, t), lambda: (c, empty()))
-    return jax.lax.scan(gated, carry, t0 + jnp.arange(length))
+def _ranged(body, n: int, t0, length: int, carry, out_shape):
+    """``body(carry, t) -> (carry, out)`` for ``t = t0 .. min(t0 + length, n) - 1`` (a loop of a traced
+    length), the outs stacked in ``[length, ...]`` buffers of ``out_shape`` (rows past the clip's last
+    frame stay zero), so every chunk is one compiled shape. (Each step of a scan over ``length`` steps
+    gated by a ``cond`` on ``t < n`` passed the whole state through the cond: 3-11 % slower than one
+    whole-clip scan, against 1-4 % this way.)"""
+    bufs = jax.tree.map(lambda a: jnp.zeros((length, *a.shape), a.dtype), out_shape)
+
+    def one(t, cb):
+        c, o = body(cb[0], t)
+        return c, jax.tree.map(lambda b, x: jax.lax.dynamic_update_index_in_dim(b, x, t - t0, 0), cb[1], o)
+
+    return jax.lax.fori_loop(t0, jnp.minimum(t0 + length, n), one, (carry, bufs))
 
 
 def _compiled_streams(box_trk: DRASiWTracker, cells: int, threshold: float, state, model, frames, chunk: int):
@@ -250,14 +256,13 @@ def _compiled_streams(box_trk: DRASiWTracker, cells: int, threshold: float, stat
 
     def track_chunk(s, fs, start):  # traced only when compiled (not on a cached call)
         out_shape = jax.eval_shape(lambda st: box_trk.step(st, FrameOf(fs, start))[1], s)
-        no_output = lambda: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), out_shape)
-        return _gated(lambda st, t: box_trk.step(st, FrameOf(fs, t)), n, start, chunk, s, no_output)
+        return _ranged(lambda st, t: box_trk.step(st, FrameOf(fs, t)), n, start, chunk, s, out_shape)
 
     def segment_chunk(m, fs, hw, boxes, learned, start):
         def body(mm, t):
             mask, mm = segment.follow(mm, FrameOf(fs, t), boxes[t - start], hw, cells, threshold, learned[t - start])
             return mm, mask
-        return _gated(body, n, start, chunk, m, lambda: jnp.zeros((cells, cells), bool))
+        return _ranged(body, n, start, chunk, m, jax.ShapeDtypeStruct((cells, cells), jnp.bool_))
 
     def make():
         start = jnp.int32(0)
