@@ -59,8 +59,8 @@ def test_the_compiled_scan_never_copies_a_frame_out_of_the_clip():
 
 @pytest.mark.parametrize("T", [3, 6, 13, "davis_dog"])
 def test_the_segmenter_as_a_stream_of_its_own_gives_the_steps_masks_bit_for_bit(T, request):
-    """``scan_clip(streams=True)``: the box tracker's scan in SEG_CHUNKS chunks (the last chunk's tail
-    gated off: 6 frames step 5 in chunks of 2; 13 step 12 in chunks of 3, none gated; 3 frames are too
+    """``scan_clip(streams=True)``: the box tracker's scan in SEG_CHUNKS chunks (the last chunk ends
+    early: 6 frames step 5 in chunks of 2; 13 step 12 in chunks of 3, all full; 3 frames are too
     few to cut and take the one scan), the segmenter a chunk behind it on a second thread: every
     output, the masks and the last state, the segmenter's model included, are the scan's with the
     segmenter inside the step, bit for bit."""
