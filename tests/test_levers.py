@@ -1,6 +1,8 @@
 """The default tracker's kernels against plain numpy references (hypothesis): the address map and
 table lookups of the two-class score, the two memories, the multi filter's codes, the probes'
 resampling of a scaled box, and the tile lattice of the scan."""
+from fractions import Fraction
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -156,6 +158,7 @@ def test_gradient_bits_match_numpy(hr, wr, k, thr, seed):
 @settings(**SETTINGS)
 @given(h=st.integers(2, 6), w=st.integers(2, 6), m=st.integers(0, 3), levels=st.integers(1, 5),
        alpha=st.floats(0.2, 1.0), seed=st.integers(0, 10_000))
+@example(h=4, w=4, m=0, levels=4, alpha=0.5, seed=0)  # a posterior of exactly 3/5 at the threshold 3/5
 def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
     geom = Geometry((h, w), m)
     region = _region(seed, h + 2 * m, w + 2 * m)
@@ -173,13 +176,24 @@ def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
             every[b[y, x]] += 1
             if y0 <= y < y0 + fh and x0 <= x < x0 + fw:
                 focus[b[y, x]] += 1
-    pf, pr = focus / (fh * fw), (every - focus) / max(b.size - fh * fw, 1)
+    # the posterior in exact fractions: where it equals a threshold exactly (h = w = 4, alpha = 0.5:
+    # 3/5 against 3/5), float rounding decides the bit in either implementation (float64 numpy
+    # made it 0.6000000000000001), so those ties are not compared; every other cell's posterior is
+    # at least 1e-5 from a threshold (the counts are small), far beyond float32's rounding
+    pf = [Fraction(int(f), fh * fw) for f in focus]
+    pr = [Fraction(int(e - f), max(b.size - fh * fw, 1)) for e, f in zip(every, focus)]
+    ties = 0
     for y in range(b.shape[0]):
         for x in range(b.shape[1]):
             k = b[y, x]
-            post = pf[k] / (pf[k] + pr[k]) if pf[k] + pr[k] > 0 else 0.0
+            post = pf[k] / (pf[k] + pr[k]) if pf[k] + pr[k] > 0 else Fraction(0)
             for t in range(levels):
-                assert got[y, x, t] == (post > (t + 1) / (levels + 1))
+                threshold = Fraction(t + 1, levels + 1)
+                if post == threshold:
+                    ties += 1
+                    continue
+                assert got[y, x, t] == (post > threshold)
+    assert ties < b.size * levels  # something was compared
 
 
 def test_multi_filter_composes_codes_in_order():
