@@ -235,9 +235,10 @@ SEG_CHUNKS = 4  # the two-stream scan cuts a clip into this many chunks: the seg
 def _ranged(body, n: int, t0, length: int, carry, out_shape):
     """``body(carry, t) -> (carry, out)`` for ``t = t0 .. min(t0 + length, n) - 1`` (a loop of a traced
     length), the outs stacked in ``[length, ...]`` buffers of ``out_shape`` (rows past the clip's last
-    frame stay zero), so every chunk is one compiled shape. (Each step of a scan over ``length`` steps
-    gated by a ``cond`` on ``t < n`` passed the whole state through the cond: 3-11 % slower than one
-    whole-clip scan, against 1-4 % this way.)"""
+    frame stay zero), so every chunk is one compiled shape. (A scan over ``length`` steps, each gated
+    by a ``cond`` on ``t < n``, passed the whole state through the cond: the box tracker's chunks
+    were 1.12x one whole-clip scan on otb_Crossing, 1.03-1.05x on bmx-trees and blackswan; this
+    way 1.04x and 1.01-1.06x, paired medians.)"""
     bufs = jax.tree.map(lambda a: jnp.zeros((length, *a.shape), a.dtype), out_shape)
 
     def one(t, cb):
