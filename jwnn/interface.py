@@ -33,6 +33,30 @@ def as_box(box: Any) -> np.ndarray:
     return b
 
 
+def _array_module(*arrays):
+    """numpy when every one of ``arrays`` is a numpy array, else jax.numpy (imported only then)."""
+    if all(isinstance(a, np.ndarray) for a in arrays):
+        return np
+    import jax.numpy as jnp
+
+    return jnp
+
+
+def box_to_yx(box: Any):
+    """A box ``(x, y, w, h)`` as ``(pos, size)``: its top-left ``(y, x)`` and its size ``(h, w)``, the
+    row-first order the tracker's state keeps. Index and stack only (every value as it was); a numpy
+    box gives numpy arrays, anything else (a jax array, a traced value) jax arrays."""
+    xp = _array_module(box)
+    return xp.stack([box[1], box[0]]), xp.stack([box[3], box[2]])
+
+
+def yx_to_box(pos: Any, size: Any):
+    """The box ``(x, y, w, h)`` of a top-left ``pos (y, x)`` and a ``size (h, w)``: the inverse of
+    :func:`box_to_yx` (index and stack only; numpy in, numpy out, else jax)."""
+    xp = _array_module(pos, size)
+    return xp.stack([pos[1], pos[0], size[1], size[0]])
+
+
 def check_frame(frame: Any) -> np.ndarray:
     """Validate an RGB frame: uint8 ``[H, W, 3]``."""
     f = np.asarray(frame)

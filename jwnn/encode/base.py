@@ -175,7 +175,7 @@ def grey(region):
     Without the :func:`jwnn.fusion.rounded` barrier, XLA's CPU backend contracts the sum into fused
     multiply-adds in some compilations and not in others (the single clip's step did, its ``vmap``
     did not): a grey then differs by an ulp, a census comparison at a tie flips, and the vmapped
-    lanes of :func:`jwnn.track.engine.scan_clips` parted from the clip alone."""
+    lanes of :func:`jwnn.track.batch.rollout_batch` parted from the clip alone."""
     region = jnp.asarray(region, jnp.float32)
     r, g, b = (rounded(region[..., i] * jnp.float32(w)) for i, w in enumerate(GREY_WEIGHTS))
     return (r + g) + b

@@ -16,7 +16,7 @@ __all__ = ["FrameOf", "sample_pixels", "sample_reads", "sample_region"]
 
 class FrameOf(NamedTuple):
     """Frame ``t`` of the frames ``[T, H, W, 3]``, read in place: what the scan path
-    (:mod:`jwnn.track.engine`) gives the step instead of ``frames[t]``. The step hands its frame to
+    (:mod:`jwnn.track.rollout`) gives the step instead of ``frames[t]``. The step hands its frame to
     ``lax.cond`` branches (the lost-target scan, the segmenter's update), and a conditional's operands
     are buffers: a sliced frame was copied whole every frame (1.2 MB at 480 x 854; 0.09 ms in a
     scan of a cond alone), the clip itself is not. In the default's scan on real DAVIS clips that

@@ -35,12 +35,13 @@ import numpy as np
 
 from jwnn.encode.codes import quantize
 from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
+from jwnn.interface import box_to_yx
 from jwnn.track.mask import open_close_words, pack_bits, unpack_bits
 from jwnn.track.sampling import sample_reads, sample_region
 
 __all__ = ["BINS", "RGB_LEVELS", "LUT_BITS", "RING", "RATE", "MIN_SHARE", "SAMPLES", "RING_CELLS", "RING_SAMPLES",
            "UPDATE_STRIDE", "SegModel", "grid_of", "grid_sample", "n_bins", "colour_key", "bins_of_key", "colour_bins",
-           "densities", "densities_of", "init", "posterior", "segment", "update", "follow"]
+           "densities", "densities_of", "init", "posterior", "segment", "update", "step"]
 
 BINS = (32, 8, 8)  # joint HSV bins (hue, saturation, value) of the segmenter's colour model
 RGB_LEVELS = 16  # and joint RGB bins, this many levels a channel (0: the HSV histogram alone)
@@ -245,7 +246,7 @@ def segment(model: SegModel, frame, pos, size, frame_hw, cells, threshold: float
 
 def _segment(model: SegModel, frame, pos, size, frame_hw, cells, threshold: float):
     """:func:`segment` as ``(the mask packed by pack_bits, key_of, inside)``, ``key_of(st)`` the colour
-    keys of every ``st``-th cell per axis: what :func:`follow` hands the model's update, which reads
+    keys of every ``st``-th cell per axis: what :func:`step` hands the model's update, which reads
     every ``UPDATE_STRIDE``-th cell of the mask and of the bins (the whole grid's bins and unpacked
     mask, kept for it, were copies of every cell each frame)."""
     colours, reads, inside = _grid_colours(frame, pos, size, frame_hw, cells, SAMPLES)
@@ -286,12 +287,12 @@ def _update(model: SegModel, frame, pos, size, frame_hw, cells, count, strided, 
     return jax.lax.cond(jnp.asarray(learn, bool), learned, lambda: model)
 
 
-def follow(model: SegModel, frame, box, frame_hw, cells, threshold: float, learn):
+def step(model: SegModel, frame, box, frame_hw, cells, threshold: float, learn):
     """One frame of the segmenter over the tracker's output box ``(x, y, w, h)``: ``(mask, the model
     after this frame)``, :func:`segment` then :func:`update`. The tracker's step runs it on its own
-    box; the scan path can also run it as a stream of its own behind the tracker
-    (:mod:`jwnn.track.engine`), since nothing the tracker does reads the segmenter."""
-    pos, size = jnp.stack([box[1], box[0]]), jnp.stack([box[3], box[2]])
+    box; the compiled rollout can also run it as a stream of its own behind the tracker, since
+    nothing the tracker does reads the segmenter."""
+    pos, size = box_to_yx(box)
     words, key_of, inside = _segment(model, frame, pos, size, frame_hw, cells, threshold)
     w, st = inside.shape[1], UPDATE_STRIDE
     key = key_of(st)  # outside the cond: the whole grid's colours as its operand were a transpose each frame
