@@ -174,7 +174,7 @@ class OpenCVAdapter:
 
 class DrasiwAdapter:
     """The DRASiW tracker (:mod:`jwnn.track`) as an ``init`` / ``update`` object, a client of the
-    driver's :class:`~jwnn.track.engine.Stepper`.
+    driver's :class:`~jwnn.track.stepper.Stepper`.
 
     ``init`` builds (cached per config and retina grid), initialises and compiles the step
     (:meth:`Stepper.start`); ``update`` then never compiles. The step computes what the harness
@@ -205,7 +205,7 @@ class DrasiwAdapter:
     def init(self, frame, box) -> None:
         import jax
 
-        from jwnn.track.engine import Stepper
+        from jwnn.track.stepper import Stepper
 
         self._run = Stepper.start(self.config, frame, box, self.outputs)
         self.last = jax.device_get(self._run.first)

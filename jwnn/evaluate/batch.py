@@ -1,7 +1,7 @@
 """Batched DRASiW evaluation: one compiled step vmapped over clips, the clip axis sharded over devices.
 
 The lanes themselves (the lockstep run, padding, lane count, the compiled sharded step) are the
-driver's, :func:`jwnn.track.engine.run_lanes` (re-exported here as ``run_groups``); this module plans
+scheduler's, :func:`jwnn.evaluate.lanes.run_lanes` (re-exported here as ``run_groups``); this module plans
 the groups, splits the clips over hosts and writes the result records.
 
 Representation. The tracker's state carries its geometry as traced values (box position, box size,
@@ -45,8 +45,8 @@ from jwnn.clips import Clip
 from jwnn.timing import Timing
 from jwnn.track import TrackerConfig, build
 from jwnn.track import mask as track_mask
-from jwnn.track.engine import AXIS, BatchClipResult, Group, lane_count, pad_into
-from jwnn.track.engine import run_lanes as run_groups
+from jwnn.evaluate.lanes import AXIS, BatchClipResult, Group, lane_count, pad_into
+from jwnn.evaluate.lanes import run_lanes as run_groups
 
 __all__ = ["AXIS", "BatchClipResult", "Group", "build", "common_retina", "lane_count", "natural_retina", "pad_into",
            "plan_groups", "run_batch", "run_groups", "evaluate_batch", "evaluate_groups", "group_hash", "record_for",

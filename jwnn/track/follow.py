@@ -6,7 +6,7 @@ default 60 % of each side of the frame), centred on the first box at frame 0. Ev
     crop_t           = frame_t[camera window at p_t]                    the camera image [ch, cw, 3]
     state, out       = tracker.step(state, crop_t)                      the DRASiW tracker, unchanged,
                                                                         in camera coordinates (driven by
-                                                                        jwnn.track.engine.Stepper, the
+                                                                        jwnn.track.stepper.Stepper, the
                                                                         crop its per-step hook)
     (i, j)           = (dx, -dy) of the best displacement, in pixels    (servo.shift_to_ij)
     v, omega         = servo((i, j), v, omega, eps)                     the paper's law
@@ -42,7 +42,7 @@ from tqdm.auto import tqdm
 from jwnn import metrics, timing
 from jwnn.clips.clip import Clip
 from jwnn.track.config import TrackerConfig
-from jwnn.track.engine import Stepper, fetch
+from jwnn.track.stepper import Stepper, fetch
 from jwnn.track.servo import servo, shift_to_ij, window_velocity
 
 DEFAULT_CAMERA = 0.6  # camera window side as a fraction of the frame side
@@ -114,6 +114,16 @@ def count_exits(flags: np.ndarray, valid: np.ndarray) -> int:
     return int(np.sum(prev & ~f))
 
 
+def _check_eps(eps) -> float:
+    try:
+        eps = float(eps)
+    except (TypeError, ValueError):
+        raise TypeError(f"eps must be a number >= 0; got {eps!r}") from None
+    if not (np.isfinite(eps) and eps >= 0):
+        raise ValueError(f"eps must be a finite number >= 0; got {eps!r}")
+    return eps
+
+
 def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMERA, eps: float = DEFAULT_EPS,
            progress: bool = True) -> FollowResult:
     """Simulate the follower over ``clip`` from its first box (see the module docstring).
@@ -129,12 +139,7 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     the result covers the frames before it and ``failure = {"frame": i, "error": ...}``.
     """
     config = config or TrackerConfig.paper()
-    try:
-        eps = float(eps)
-    except (TypeError, ValueError):
-        raise TypeError(f"eps must be a number >= 0; got {eps!r}") from None
-    if not (np.isfinite(eps) and eps >= 0):
-        raise ValueError(f"eps must be a finite number >= 0; got {eps!r}")
+    eps = _check_eps(eps)
     T = len(clip)
     frame_hw = np.array(clip.frame_shape, np.float64)  # (H, W)
     box0 = np.asarray(clip.first_box, np.float64)

@@ -1,0 +1,310 @@
+"""The compiled rollout (jwnn.track.rollout) and its batches (jwnn.track.batch): chunks of frames
+give the host loop's outputs bit for bit (paper and default), for clips in memory or read from files,
+with one executable per frame size whatever the clip's length; the segmenter as a stream of its own
+gives the step's masks; a frame that cannot be read ends the track before it; batches give each
+clip's outputs alone."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jwnn import timing
+from jwnn.clips import load_clip, make_dough_clip
+from jwnn.clips.clip import Clip
+from jwnn.track import TrackerConfig, build, start, track, track_batch
+from jwnn.track.batch import rollout_batch
+from jwnn.track.rollout import CHUNK, compiled, rollout, tracker_chunk
+from jwnn.track.tracker import EVAL_OUTPUTS
+from helpers import DEFAULT_SMALL, GOLDEN, PAPER_SMALL, blob_clip, digest, occlusion_clip
+
+
+def same_outputs(a, b):
+    """Every field of two StepOutputs equal bit for bit (None where neither computed it)."""
+    for f, x, y in zip(a._fields, a, b):
+        assert (x is None) == (y is None), f
+        if x is not None:
+            assert np.array_equal(x, y), f
+
+
+@pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL, TrackerConfig.paper(), TrackerConfig()],
+                         ids=["paper-small", "default-small", "paper", "default"])
+def test_rollout_gives_the_host_loops_outputs_bit_for_bit(cfg):
+    clip = blob_clip(T=10, seed=5)
+    host = track(clip, cfg, progress=False, path="host")
+    scan = track(clip, cfg, progress=False, path="scan")
+    assert host.path == "host" and scan.path == "scan"
+    same_outputs(host.outputs, scan.outputs)
+    auto = track(clip, cfg, progress=False, keep_images=False)
+    assert auto.path == "scan" and np.array_equal(auto.boxes, host.boxes)
+    assert auto.outputs.mental is None and auto.outputs.retina is None  # not computed: None, no [T, 0]
+
+
+def test_a_clip_read_from_files_takes_the_rollout_with_the_same_outputs(tmp_path):
+    """A lazy clip (frames decoded from files, a chunk ahead on a reader thread) and the same clip in
+    memory give the same outputs; chunks of 4 frames (the last one short) as one of 32."""
+    from jwnn.clips import save_clip
+
+    clip = blob_clip(T=11, seed=4)
+    lazy = load_clip(save_clip(clip, tmp_path / "blob"))
+    assert not isinstance(lazy.frames, np.ndarray)
+    memory = track(clip, TrackerConfig(), progress=False)
+    files = track(lazy, TrackerConfig(), progress=False)
+    assert files.path == "scan" and files.timing.decode_seconds >= 0
+    same_outputs(memory.outputs, files.outputs)
+    small = rollout(TrackerConfig(), clip.frames, clip.first_box, chunk=4)
+    same_outputs(memory.outputs, small.outputs)
+
+
+def test_clips_of_one_frame_size_share_one_compiled_chunk():
+    """The chunk's executable is keyed by tracker, chunk length and frame size: clips of 7 and 40
+    frames (two chunks, the second short) run the one program."""
+    cfg = PAPER_SMALL
+    short, long = blob_clip(T=7, seed=1), blob_clip(T=40, seed=1)
+    a = rollout(cfg, short.frames, short.first_box, streams=False)
+    before = [k for k in compiled() if k[0] == "track"]
+    b = rollout(cfg, long.frames, long.first_box, streams=False)
+    after = [k for k in compiled() if k[0] == "track"]
+    assert after == before and (("track", CHUNK, (CHUNK, 64, 80, 3)) in after)
+    assert a.timing.frames == 7 and b.timing.frames == 40 and b.outputs.box.shape == (40, 4)
+    assert np.array_equal(b.outputs.box, track(long, cfg, progress=False, path="host").boxes)
+
+
+def test_the_compiled_chunk_never_copies_a_frame_out_of_its_buffer():
+    """The default's step hands its frame to lax.cond branches (the lost-target search, the segmenter's
+    update); a conditional's operand is a buffer, so a loop over ``frames[t]`` copied the whole frame
+    every step. The chunk reads frame t in place (FrameOf): no instruction of the compiled chunk
+    outside a fusion makes an array of one frame's shape."""
+    clip = blob_clip(T=6, seed=1)
+    trk, state = start(TrackerConfig(), clip.frame(0), clip.first_box)
+    exe, _ = tracker_chunk(trk, state, CHUNK, clip.frames.shape[1:])
+    frame_shape = "u8[" + ",".join(map(str, clip.frames.shape[1:])) + "]"
+    made, fused = [], False
+    for ln in exe.as_text().splitlines():
+        if ln.endswith("{") and not ln.startswith(" "):  # a computation; a fused one's values are not buffers
+            fused = ln.lstrip("%").startswith(("fused_computation", "wrapped_"))
+        elif not fused and "=" in ln:
+            value = ln.split("=", 1)[1].strip()
+            if value.startswith(frame_shape) and not any(op in value for op in ("parameter(", "bitcast(")):
+                made.append(ln.strip()[:160])
+    assert made == [], made
+
+
+@pytest.mark.parametrize("T", [3, 6, 13, "davis_dog"])
+def test_the_segmenter_as_a_stream_of_its_own_gives_the_steps_masks_bit_for_bit(T, request):
+    """``streams=True``: the box tracker's chunks, the segmenter a chunk behind it on a second
+    thread (chunks of 2 frames: 6 frames step 5, the last chunk short; 13 step 12, all full; 3
+    frames, one chunk): every output and the last state, the segmenter's model included, are those
+    of the segmenter inside the step, bit for bit."""
+    if isinstance(T, str):
+        lazy = load_clip(request.getfixturevalue("shared_clips") / T)
+        clip = Clip(lazy.name, lazy.load_all()[:30], lazy.boxes[:30], lazy.valid[:30])
+    else:
+        clip = blob_clip(T=T, seed=3)
+    chunk = 2 if not isinstance(T, str) else 8
+    for outputs in (EVAL_OUTPUTS, None):
+        inside = rollout(TrackerConfig(), clip.frames, clip.first_box, outputs, chunk=chunk, streams=False)
+        beside = rollout(TrackerConfig(), clip.frames, clip.first_box, outputs, chunk=chunk, streams=True)
+        assert beside.outputs.mask.shape == (len(clip), 128, 128) and beside.timing.frames == len(clip)
+        same_outputs(inside.outputs, beside.outputs)
+        for a, b in zip(jax.tree.leaves(inside.state), jax.tree.leaves(beside.state)):
+            assert np.array_equal(a, b)
+
+
+def test_a_frame_that_cannot_be_read_ends_the_track_before_it(tmp_path):
+    from jwnn.clips import save_clip
+
+    clip = blob_clip(T=12, seed=2)
+    folder = save_clip(clip, tmp_path / "blob")
+    lazy = load_clip(folder)
+    paths = list(lazy.frames.paths)
+    paths[7].write_bytes(b"")  # frame 7: an empty file
+    res = track(lazy, PAPER_SMALL, progress=False)
+    assert res.frames == 7 and res.failure["frame"] == 7 and "0 bytes" in res.failure["error"]
+    assert np.array_equal(res.boxes, track(clip, PAPER_SMALL, progress=False).boxes[:7])
+    early = rollout(PAPER_SMALL, lazy, lazy.first_box, chunk=4)  # the bad frame inside the second chunk
+    assert early.failure["frame"] == 7 and early.outputs.box.shape == (7, 4)
+
+
+def test_rollout_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
+    """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
+    rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to
+    read row 80 in the host step and 81 in the scan (jwnn.fusion.rounded); the boxes then
+    parted by 300 px."""
+    clip = load_clip(shared_clips / "davis_parkour").subclip(0, 24)
+    host = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="host")
+    scan = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="scan")
+    assert np.array_equal(host.boxes, scan.boxes)
+
+
+def test_rollout_reproduces_the_paper_golden_on_the_dough_clip():
+    res = track(make_dough_clip(seed=0, n_frames=80), TrackerConfig.paper(), progress=False, keep_images=False)
+    assert res.path == "scan" and digest(res.boxes) == GOLDEN["dough"]
+
+
+@pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL], ids=["paper", "default"])
+def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
+    clips = [blob_clip(T=8, seed=s) for s in range(3)]
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
+    batch = track_batch(clips, cfg, threads=2)  # each clip its own rollout, two at a time
+    for a, b in zip(alone, batch):
+        same_outputs(a.outputs, b.outputs)
+    assert batch[0].path == "scan" and np.isfinite(batch[0].fps)
+
+
+@pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL], ids=["paper", "default"])
+def test_vmapped_batch_equals_each_clip_alone(cfg):
+    clips = [blob_clip(T=8, seed=s) for s in range(3)]
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]
+    batch = track_batch(clips, cfg, lanes=3)
+    for a, b in zip(alone, batch):
+        if cfg is PAPER_SMALL:  # integer counts: bit for bit
+            assert np.array_equal(a.boxes, b.boxes)
+            assert np.array_equal(a.outputs.mi_centre, b.outputs.mi_centre)
+        else:  # float scores, a lost clip in the batch: another program may sum them in another order
+            assert np.allclose(a.boxes, b.boxes, atol=1e-4)
+            assert np.allclose(a.outputs.mi_centre, b.outputs.mi_centre, atol=1e-4)
+        assert np.array_equal(a.outputs.mask, b.outputs.mask)
+
+
+def test_batch_and_rollout_refuse_what_they_cannot_take():
+    clips = [blob_clip(T=8, seed=0), blob_clip(T=6, seed=1)]
+    with pytest.raises(ValueError, match="one frame size and length"):
+        track_batch(clips, PAPER_SMALL)
+    with pytest.raises(ValueError, match="jittable filter"):
+        track(clips[0], TrackerConfig.paper(filter="grabcut"), path="scan")
+    with pytest.raises(ValueError, match="one retina grid"):
+        rollout_batch(PAPER_SMALL, np.zeros((2, 3, 64, 80, 3), np.uint8), [[10, 10, 12, 12], [10, 10, 12, 30]])
+    with pytest.raises(ValueError, match=r"uint8 RGB frames \[T, H, W, 3\]; got float32"):
+        rollout(PAPER_SMALL, np.zeros((3, 64, 80, 3), np.float32), [10, 10, 12, 12])
+    with pytest.raises(ValueError, match="path must be"):
+        track(clips[0], PAPER_SMALL, path="fast")
+
+
+class FakeClock:
+    """Each reading advances the time by ``tick`` seconds."""
+
+    def __init__(self, tick=0.5):
+        self.t, self.tick = 0.0, tick
+
+    def __call__(self):
+        self.t += self.tick
+        return self.t
+
+
+def test_the_host_loop_times_steps_apart_from_compile_and_decode(monkeypatch):
+    clip = blob_clip(T=6, seed=2)
+    track(clip, PAPER_SMALL, progress=False, path="host")  # compiled before the fake clock
+    monkeypatch.setattr(timing, "_clock", FakeClock(0.5))
+    res = track(clip, PAPER_SMALL, progress=False, path="host")
+    # each frame read takes one tick, each step one tick: 5 stepped frames over 5 * 0.5 s
+    assert res.step_seconds == pytest.approx(2.5) and res.timing.decode_seconds == pytest.approx(2.5)
+    assert res.fps == pytest.approx(5 / 2.5)
+    assert res.compile_seconds == pytest.approx(1.0)  # the set-up: frame 0 read, then built and initialised
+    assert res.end_to_end_fps == pytest.approx(5 / 5.0)
+
+
+def test_the_rollouts_timing_adds_up_to_its_wall_time():
+    clip = blob_clip(T=40, seed=2)
+    track(clip, PAPER_SMALL, progress=False)  # compiled
+    t0 = timing.now()
+    res = track(clip, PAPER_SMALL, progress=False)
+    wall = timing.now() - t0
+    t = res.timing
+    assert t.path == "scan" and t.frames == 40 and t.stepped == 39
+    assert t.step_seconds > 0 and t.decode_seconds >= 0 and t.compile_seconds >= 0
+    assert t.step_seconds + t.decode_seconds + t.compile_seconds <= wall
+    assert res.fps == pytest.approx(39 / t.step_seconds)
+
+
+def test_padded_clips_of_other_sizes_batch_on_one_grid_as_alone():
+    from jwnn.evaluate.lanes import pad_into
+
+    a, b = blob_clip(T=6, seed=0), blob_clip(T=6, H=56, W=70, seed=1)
+    frames = np.zeros((2, 6, 64, 80, 3), np.uint8)
+    for k, c in enumerate((a, b)):
+        for t in range(6):
+            pad_into(frames[k, t], c.frames[t])
+    hw = np.array([a.frame_shape, b.frame_shape], np.float32)
+    boxes = np.stack([a.first_box, b.first_box])
+    both = rollout_batch(PAPER_SMALL, frames, boxes, grid=(10, 10), frame_hw=hw)
+    for k, c in enumerate((a, b)):
+        alone = rollout(PAPER_SMALL, c.frames, c.first_box, grid=(10, 10))
+        assert np.array_equal(both.outputs.box[k], alone.outputs.box)
+    assert both.timing.clips == 2 and both.timing.stepped == 10
+
+
+def test_batch_in_groups_of_lanes_equals_all_at_once():
+    clips = [blob_clip(T=6, seed=s) for s in range(3)]
+    frames = np.stack([c.frames for c in clips])
+    boxes = np.stack([c.first_box for c in clips])
+    whole = rollout_batch(PAPER_SMALL, frames, boxes, lanes=3)
+    groups = rollout_batch(PAPER_SMALL, frames, boxes, lanes=2)  # 2 + 1 (filled up with a copy)
+    threaded = rollout_batch(PAPER_SMALL, frames, boxes, threads=2)  # the default: concurrent rollouts
+    assert np.array_equal(whole.outputs.box, groups.outputs.box) and groups.timing.clips == 3
+    assert np.array_equal(whole.outputs.box, threaded.outputs.box) and threaded.timing.clips == 3
+    assert groups.timing.stepped == 15 and threaded.timing.stepped == 15
+    assert jax.tree.leaves(threaded.state)[0].shape[0] == 3  # each clip's last state, clip axis first
+
+
+@pytest.mark.slow
+def test_default_vmapped_lanes_equal_each_clip_alone_on_real_clips(shared_clips):
+    """The default preset on four DAVIS clips, vmapped 2 and 4 at a time: each clip's boxes are
+    the clip's alone, bit for bit. They parted before grey's products were rounded apart (a census
+    tie at davis_dance-twirl's frame 0 came out otherwise under vmap) and before the score maps
+    were summed in fixed point (4 lanes reduced the float sum over the RAMs in another order:
+    davis_blackswan, frame 1)."""
+    from jwnn.evaluate.batch import common_retina
+    from jwnn.evaluate.lanes import pad_into
+
+    names = ("davis_blackswan", "davis_dance-twirl", "davis_dog", "davis_parkour")
+    lazy = [load_clip(shared_clips / n) for n in names]
+    T = 8
+    H, W = max(c.frame_shape[0] for c in lazy), max(c.frame_shape[1] for c in lazy)
+    frames = np.zeros((len(lazy), T, H, W, 3), np.uint8)
+    for k, c in enumerate(lazy):
+        for t in range(T):
+            pad_into(frames[k, t], c.frame(t))
+    boxes = np.stack([c.first_box for c in lazy])
+    hw = np.array([c.frame_shape for c in lazy], np.float32)
+    cfg = TrackerConfig()
+    grid = common_retina(cfg, lazy, "median")
+    alone = rollout_batch(cfg, frames, boxes, grid=grid, frame_hw=hw, threads=1)
+    for lanes in (2, 4):
+        vmapped = rollout_batch(cfg, frames, boxes, grid=grid, frame_hw=hw, lanes=lanes)
+        parted = [n for k, n in enumerate(names) if not np.array_equal(alone.outputs.box[k], vmapped.outputs.box[k])]
+        assert not parted, (lanes, parted)
+
+
+@pytest.mark.slow
+def test_default_step_vmapped_16_wide_with_every_output_equals_the_clip_alone(shared_clips):
+    """The lane scheduler's step (every output, ``vmap`` over 16 lanes: ``jwnn.evaluate.lanes`` on
+    one device) gives the clip's own positions, bit for bit. Before the scale probes' sizes were
+    rounded apart (``size * factor``, then ``size - size_p``), the single clip's step contracted
+    the product and the difference into one fused multiply-add and the 16-wide step did not:
+    davis_horsejump-high parted at frame 1 by one ulp, and on the sharded batch 4 devices against 1
+    differed by 3e-5 px."""
+    clip = load_clip(shared_clips / "davis_horsejump-high")
+    cfg = TrackerConfig()
+    box = np.asarray(clip.first_box, np.float32)
+    trk = build(cfg, cfg.retina_for(box[2:]))
+    B, frames = 16, [clip.frame(t) for t in range(3)]
+    lanes = lambda a: jnp.broadcast_to(jnp.asarray(a), (B,) + np.shape(a))
+    hw = np.asarray(clip.frame_shape, np.float32)
+    states = jax.vmap(trk.init)(lanes(frames[0]), lanes(box), lanes(hw))
+    state = trk.init(frames[0], box, hw)
+    vstep = jax.jit(jax.vmap(trk.step))
+    for t in (1, 2):
+        states, _ = vstep(states, lanes(frames[t]))
+        state, _ = trk.step(state, frames[t])
+        assert all(np.array_equal(np.asarray(p), np.asarray(state.pos)) for p in states.pos), t
+
+
+def test_batched_step_searches_tiles_only_when_a_clip_is_lost_and_equals_vmap():
+    lost = occlusion_clip()  # the target hides for 10 frames: the tracker is lost, then searches tiles
+    other = Clip("shifted", np.roll(lost.load_all(), 7, axis=2), lost.boxes + np.float32([7, 0, 0, 0]), lost.valid)
+    cfg = TrackerConfig()
+    alone = [track(c, cfg, progress=False, keep_images=False) for c in (lost, other)]
+    assert alone[0].outputs.learned.size and not alone[0].outputs.learned[16:25].any()  # it did get lost
+    batch = track_batch([lost, other], cfg, lanes=2)  # vmapped: batch_step
+    for a, b in zip(alone, batch):
+        assert np.allclose(a.boxes, b.boxes, atol=1e-3)  # float scores: vmap may sum in another order
