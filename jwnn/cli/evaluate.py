@@ -148,6 +148,30 @@ def _plans(specs, clips, configs, grid, swept, args) -> list[tuple]:
     return plans
 
 
+def _print_outcome(rep: dict, best, out: Path, missing: dict) -> None:
+    """The overall table, the sweep's best setting, the report's path and every failure; raises
+    JwnnError when no (tracker, clip) pair succeeded."""
+    from jwnn.evaluate import report
+
+    print(report.markdown(rep).split("\n## ", 2)[1].split("\n", 1)[1].strip())
+    if best:
+        print(f"\nbest sweep setting ({best['criterion']}): {best['overall']}")
+    print(f"\nreport: {out / 'report.md'}")
+    fails = report.failures(rep)
+    done = sum(rep[t]["_overall"]["clips"] for t in rep)
+    not_run = {n: why for n, why in missing.items() if why is not None}
+    if fails or not_run:
+        print(f"\nfailed: {len(fails)} of {len(fails) + done} (tracker, clip) pairs"
+              + (f"; {len(not_run)} trackers not run" if not_run else ""))
+        for n, why in not_run.items():
+            print(f"  {n}: not run: {_first_line(why)}")
+        for t, c, e in fails:
+            print(f"  {t} / {c}: {_first_line(e)}")
+    if done == 0:
+        raise JwnnError(f"no (tracker, clip) pair succeeded ({len(fails)} failed, listed above)" if fails
+                        else "no (tracker, clip) pair succeeded: no clip was evaluated")
+
+
 def run(args) -> int:
     """Run ``jwnn eval`` from parsed arguments; returns the exit status (user errors raise JwnnError)."""
     import warnings
@@ -226,21 +250,5 @@ def run(args) -> int:
     if jax.process_index() != 0:
         return 0
     rep = report.write_report(out, plots=args.plots, trackers=ran, clips=[_clip_name(p) for p in paths])
-    print(report.markdown(rep).split("\n## ", 2)[1].split("\n", 1)[1].strip())
-    if best:
-        print(f"\nbest sweep setting ({best['criterion']}): {best['overall']}")
-    print(f"\nreport: {out / 'report.md'}")
-    fails = report.failures(rep)
-    done = sum(rep[t]["_overall"]["clips"] for t in rep)
-    not_run = {n: why for n, why in missing.items() if why is not None}
-    if fails or not_run:
-        print(f"\nfailed: {len(fails)} of {len(fails) + done} (tracker, clip) pairs"
-              + (f"; {len(not_run)} trackers not run" if not_run else ""))
-        for n, why in not_run.items():
-            print(f"  {n}: not run: {_first_line(why)}")
-        for t, c, e in fails:
-            print(f"  {t} / {c}: {_first_line(e)}")
-    if done == 0:
-        raise JwnnError(f"no (tracker, clip) pair succeeded ({len(fails)} failed, listed above)" if fails
-                        else "no (tracker, clip) pair succeeded: no clip was evaluated")
+    _print_outcome(rep, best, out, missing)
     return 0

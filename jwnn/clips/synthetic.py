@@ -23,15 +23,14 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import cv2
 import numpy as np
 
 from jwnn.clips.clip import Clip
+from jwnn.clips.dough_plan import PHASE_NAMES, DoughPlan, patch_bounds
 from jwnn.errors import ClipError
 
 __all__ = ["PHASE_NAMES", "DEFAULT_PHASES", "DoughFrames", "DoughMasks", "make_dough_clip"]
 
-PHASE_NAMES = ("translation", "dynamic_background", "manipulation", "extension", "seasoning")
 DEFAULT_PHASES: tuple[tuple[str, int], ...] = (
     ("translation", 90),
     ("dynamic_background", 50),
@@ -40,13 +39,11 @@ DEFAULT_PHASES: tuple[tuple[str, int], ...] = (
     ("seasoning", 50),
 )
 
-_K = np.arange(2, 6)  # harmonics of the dough outline
 _DOUGH_RGB = np.array([236.0, 214.0, 172.0], np.float32)
 _RIM_RGB = np.array([200.0, 160.0, 100.0], np.float32)
 _SKIN_RGB = np.array([214.0, 160.0, 128.0], np.float32)
 _TOMATO_RGB = np.array([196.0, 40.0, 32.0], np.float32)
 _BASIL_RGB = np.array([46.0, 120.0, 40.0], np.float32)
-_N_NOISE = 8  # frames of sensor noise, picked per frame index
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -75,65 +72,6 @@ def _phase_lengths(phases, n_frames) -> list[tuple[str, int]]:
     return [(n, int(k)) for (n, _), k in zip(phases, lengths)]
 
 
-def _smooth_noise(rng, h, w, cell) -> np.ndarray:
-    """``[h, w]`` float32 smooth noise, zero mean, unit std, correlation length ~ ``cell`` px."""
-    gh, gw = max(2, h // cell + 2), max(2, w // cell + 2)
-    g = rng.standard_normal((gh, gw)).astype(np.float32)
-    n = cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
-    return (n - n.mean()) / (n.std() + 1e-6)
-
-
-def _sin2(u):
-    return np.sin(np.pi * u) ** 2
-
-
-def _smoothstep(u):
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3 - 2 * u)
-
-
-def _wood(rng, h, w) -> np.ndarray:
-    """``[h, w, 3]`` float32 wooden board: planks, wavy grain, flour dust. Values 0..255."""
-    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
-    plank_h = max(8, h // 6)
-    plank = (y // plank_h).astype(int)
-    n_planks = int(plank.max()) + 1
-    tone = rng.uniform(-0.12, 0.12, n_planks).astype(np.float32)[plank]
-    shift = rng.uniform(0, 200, n_planks).astype(np.float32)[plank]
-    warp = _smooth_noise(rng, h, w, 40) * 6.0
-    period = rng.uniform(5.0, 8.0)
-    grain = np.sin(2 * np.pi * (y + warp + 0.02 * (x + shift)) / period)
-    figure = _smooth_noise(rng, h, w, 24)
-    t = 0.5 + tone + 0.12 * grain + 0.12 * figure + 0.05 * _smooth_noise(rng, h, w, 3)
-    t = np.where((y % plank_h) < 2, t - 0.35, t)  # gaps between planks
-    dark = np.array([110.0, 66.0, 36.0], np.float32)
-    light = np.array([196.0, 140.0, 88.0], np.float32)
-    img = dark + np.clip(t, 0, 1)[..., None] * (light - dark)
-    dust = np.clip((_smooth_noise(rng, h, w, 30) - 1.4) * 0.8, 0.0, 0.55)  # pale flour patches
-    img = img + dust[..., None] * (np.array([232.0, 212.0, 178.0], np.float32) - img)
-    return img.astype(np.float32)
-
-
-def _checks(rng, h, w) -> np.ndarray:
-    """``[h, w, 3]`` float32 blue-and-white checked cloth with soft folds."""
-    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
-    c = max(6, int(rng.integers(10, 16)))
-    chk = ((x // c + y // c) % 2).astype(np.float32)
-    stripe = (((x // c) % 2) * ((y // c) % 2)).astype(np.float32)
-    blue = np.array([40.0, 70.0, 160.0], np.float32)
-    white = np.array([232.0, 234.0, 240.0], np.float32)
-    img = white + (0.55 * chk + 0.45 * stripe)[..., None] * (blue - white)
-    fold = 1.0 + 0.08 * _smooth_noise(rng, h, w, 50)
-    return img * fold[..., None]
-
-
-def _patch(cx, cy, rx, ry, H, W):
-    """Integer bounds ``(y0, y1, x0, x1)`` of the box around (cx, cy) +- (rx, ry), clipped."""
-    x0, x1 = int(np.floor(cx - rx)) - 1, int(np.ceil(cx + rx)) + 2
-    y0, y1 = int(np.floor(cy - ry)) - 1, int(np.ceil(cy + ry)) + 2
-    return max(y0, 0), min(y1, H), max(x0, 0), min(x1, W)
-
-
 def _grid(y0, y1, x0, x1):
     """Broadcastable pixel coordinates of a patch: ``Y [h, 1]``, ``X [1, w]`` (float32)."""
     return (np.arange(y0, y1, dtype=np.float32)[:, None], np.arange(x0, x1, dtype=np.float32)[None, :])
@@ -158,194 +96,11 @@ def _blend(frame, y0, x0, alpha, colour) -> None:
     region += alpha[..., None] * (colour - region)
 
 
-# ----------------------------------------------------------------------------- the plan
-class _Plan:
-    """Per-frame parameters of the whole clip, all drawn from one seed."""
-
-    def __init__(self, seed, size, lengths, dough_size, growth, max_speed, n_toppings):
-        rng = np.random.default_rng(seed)
-        W, H = size
-        self.W, self.H = W, H
-        T = sum(n for _, n in lengths)
-        self.T = T
-        self.R0 = dough_size / 2.0
-        R0 = self.R0
-        # dough state per frame
-        self.cx = np.zeros(T)
-        self.cy = np.zeros(T)
-        self.scale = np.ones(T)
-        t = np.arange(T, dtype=np.float64)
-        self.rot = rng.uniform(0, 2 * np.pi) + rng.choice([-1, 1]) * 0.004 * t
-        amp0 = rng.uniform(0.03, 0.07, _K.size) / np.sqrt(_K - 1)
-        amp1 = rng.uniform(0.05, 0.12, _K.size) / np.sqrt(_K - 1)
-        self.phi = rng.uniform(0, 2 * np.pi, _K.size)
-        wob_f = rng.uniform(0.02, 0.06, _K.size)
-        wob_p = rng.uniform(0, 2 * np.pi, _K.size)
-        wobble = 0.012 * np.sin(wob_f[None] * t[:, None] * 2 * np.pi + wob_p[None])  # [T, K]
-        self.amp = np.tile(amp0, (T, 1)) + wobble  # [T, K]
-        asp0 = rng.uniform(1.0, 1.12)
-        asp1 = asp0 * rng.uniform(1.15, 1.3)
-        self.aspect = np.full(T, asp0)
-        self.bg_off = np.zeros((T, 2))
-        self.cloth = np.zeros((T, 3))  # cx, cy, visible
-        self.hands = np.zeros((T, 2, 4))  # [T, hand, (px, py, angle, visible)]
-        self.phase_id = np.zeros(T, int)
-
-        x, y = W / 2 + rng.uniform(-10, 10), H / 2 + rng.uniform(-8, 8)
-        s, amp, asp, off = 1.0, amp0.copy(), asp0, np.zeros(2)
-        pan = np.array([1.0, 0.5]) * rng.choice([-1, 1], 2)
-        room_x = max(0.0, (W - 2 * R0 * growth) / 2 - 12)
-        room_y = max(0.0, (H - 2 * R0 * growth) / 2 - 12)
-        tops = []
-        start = 0
-        for pid, (name, n) in enumerate(lengths):
-            sl = slice(start, start + n)
-            u = np.arange(n) / n  # local time in [0, 1)
-            self.phase_id[sl] = PHASE_NAMES.index(name)
-            px, py = np.full(n, x), np.full(n, y)
-            ps = np.full(n, s)
-            if name == "translation":
-                n1, n2 = n // 3, n // 3
-                n3 = n - n1 - n2
-                ah = min(0.5 * dough_size, max_speed * n1 / np.pi * 0.95, room_x)
-                av = min(0.35 * dough_size, max_speed * n2 / np.pi * 0.95, room_y)
-                rho = min(0.3 * dough_size, max_speed * n3 / (2 * np.pi) * 0.95, room_x, room_y)
-                sh, sv = rng.choice([-1, 1], 2)
-                u1, u2, u3 = np.arange(n1) / n1, np.arange(n2) / n2, np.arange(n3) / n3
-                px[:n1] = x + sh * ah * _sin2(u1)
-                py[n1 : n1 + n2] = y + sv * av * _sin2(u2)
-                px[n1 + n2 :] = x + sh * rho * (np.cos(2 * np.pi * u3) - 1)
-                py[n1 + n2 :] = y + sv * rho * np.sin(2 * np.pi * u3)
-            elif name == "dynamic_background":
-                px = x + 3.0 * np.sin(2 * np.pi * u)
-                py = y + 1.5 * np.sin(4 * np.pi * u)
-                offs = off[None] + pan[None] * np.arange(1, n + 1)[:, None]
-                self.bg_off[sl] = offs
-                off = offs[-1].copy()
-                side = rng.choice([-1, 1])
-                cw = 0.55 * W
-                far = x + side * (W / 2 + cw + 20 + abs(x - W / 2))
-                near = x + side * 0.1 * cw
-                self.cloth[sl, 0] = far + (near - far) * _sin2(u)
-                self.cloth[sl, 1] = y + rng.uniform(-0.1, 0.1) * H
-                self.cloth[sl, 2] = 1.0
-            elif name == "manipulation":
-                px = x + 2.0 * np.sin(2 * np.pi * 1.5 * u)
-                py = y + 2.0 * np.sin(2 * np.pi * 1.0 * u + 1.0)
-                n_pass = max(1, n // 20)
-                bounds = np.linspace(0, n, n_pass + 1).astype(int)
-                for a, b in zip(bounds[:-1], bounds[1:]):
-                    m = b - a
-                    ang = rng.uniform(0, 2 * np.pi)  # the hand comes from direction ang
-                    reach = rng.uniform(0.4, 0.85)  # share of the radius the fingers cover
-                    tip = 61.0 * R0 / 35.0  # palm centre to finger tips (see DoughFrames._hand)
-                    far_d = R0 * s + 4.0 * R0 + tip
-                    near_d = R0 * s * (1.0 - reach) + tip  # palm distance at the deepest point
-                    d = far_d + (near_d - far_d) * _sin2(np.arange(m) / m)
-                    idx = np.arange(start + a, start + b)
-                    self.hands[idx, 0, 0] = px[a:b] + d * np.cos(ang)
-                    self.hands[idx, 0, 1] = py[a:b] + d * np.sin(ang)
-                    self.hands[idx, 0, 2] = ang + np.pi  # fingers point at the dough
-                    self.hands[idx, 0, 3] = 1.0
-            elif name == "extension":
-                g = _smoothstep(u * 1.15)
-                ps = s + (growth * s - s) * g
-                self.amp[sl] = amp[None] + (amp1 - amp)[None] * g[:, None] + self.amp[sl] - amp0
-                self.aspect[sl] = asp + (asp1 - asp) * g
-                px = x + 1.5 * np.sin(2 * np.pi * u)
-                py = y + 0.0 * u
-                ang = rng.uniform(0, np.pi)
-                for hnd, a in enumerate((ang, ang + np.pi)):
-                    d = 0.8 * R0 * ps + 61.0 * R0 / 35.0  # finger tips over the rim
-                    self.hands[sl, hnd, 0] = px + d * np.cos(a)
-                    self.hands[sl, hnd, 1] = py + d * np.sin(a)
-                    self.hands[sl, hnd, 2] = a + np.pi
-                    self.hands[sl, hnd, 3] = 1.0
-                amp = amp1.copy()
-                asp = asp1
-            elif name == "seasoning":
-                times = np.linspace(0.05, 0.8, n_toppings) * n
-                for k in range(n_toppings):
-                    tomato = bool(rng.random() < 0.6)
-                    tops.append(
-                        (
-                            np.sqrt(rng.uniform(0.0, 0.55)),  # radius fraction of the outline
-                            rng.uniform(0, 2 * np.pi),  # angle in the dough frame
-                            1.0 if tomato else 0.0,
-                            rng.uniform(0.8, 1.2),  # size factor
-                            start + int(times[k]),  # first frame it is on the dough
-                            rng.uniform(0, np.pi),  # basil leaf tilt
-                        )
-                    )
-            if name != "extension":
-                self.amp[sl] = amp[None] + self.amp[sl] - amp0
-                self.aspect[sl] = asp
-            if name != "dynamic_background":
-                self.bg_off[sl] = off[None]
-            self.cx[sl], self.cy[sl], self.scale[sl] = px, py, ps
-            x, y, s = float(px[-1]), float(py[-1]), float(ps[-1])
-            start += n
-        self.toppings = np.array(tops, np.float64).reshape(-1, 6)
-        pad = int(np.ceil(np.abs(self.bg_off).max())) + 2
-        self.pad = pad
-        self.background = _wood(rng, H + 2 * pad, W + 2 * pad)  # [H + 2 pad, W + 2 pad, 3]
-        self.cloth_tex = _checks(rng, int(0.8 * H) + 2, int(0.55 * W) * 2 + 2)
-        # object-frame texture of the dough, sampled in units of the outline radius
-        tex_n = 128
-        self.dough_tex = (
-            4.0 * _smooth_noise(rng, tex_n, tex_n, 16)
-            + 2.0 * _smooth_noise(rng, tex_n, tex_n, 4)
-            - 10.0 * np.clip(_smooth_noise(rng, tex_n, tex_n, 6) - 1.8, 0, None)  # small pits
-        ).astype(np.float32)
-        self.noise_bank = rng.normal(0.0, 1.0, (_N_NOISE, H, W, 3)).astype(np.float32)
-        self.noise_pick = rng.integers(0, _N_NOISE, T)
-
-    # ------------------------------------------------------------------ dough geometry
-    def outline_max(self, i) -> float:
-        return self.R0 * self.scale[i] * self.aspect[i] * (1 + np.abs(self.amp[i]).sum()) + 2
-
-    def dough(self, i, margin=0.0):
-        """On the patch around the dough: bounds, signed distance to the outline (px, > 0 inside),
-        distance relative to the outline radius, and the direction (cos, sin) in the dough frame."""
-        rmax = self.outline_max(i) + margin
-        y0, y1, x0, x1 = _patch(self.cx[i], self.cy[i], rmax, rmax, self.H, self.W)
-        dx = (np.arange(x0, x1, dtype=np.float32) + np.float32(0.5 - self.cx[i]))[None, :]
-        dy = (np.arange(y0, y1, dtype=np.float32) + np.float32(0.5 - self.cy[i]))[:, None]
-        d = np.sqrt(dx * dx + dy * dy)  # [h, w]
-        z = (dx + 1j * dy).astype(np.complex64) / np.maximum(d, 1e-6)
-        z = z * np.complex64(np.exp(-1j * self.rot[i]))  # unit direction in the dough frame
-        c1, s1 = z.real, z.imag
-        a = np.float32(self.aspect[i])
-        ell = 1.0 / np.sqrt((c1 / a) ** 2 + (s1 * a) ** 2)
-        pert = np.ones_like(d)
-        zk = z
-        for k in range(1, int(_K[-1]) + 1):  # z^k = e^{i k theta}
-            if k >= _K[0]:
-                j = k - int(_K[0])
-                pert += np.float32(self.amp[i, j]) * (zk * np.complex64(np.exp(1j * self.phi[j]))).real
-            zk = zk * z
-        r = np.float32(self.R0 * self.scale[i]) * ell * pert  # outline radius per pixel direction
-        return (y0, x0), r - d, d / np.maximum(r, 1e-6), (c1, s1)
-
-    def mask_patch(self, i):
-        (y0, x0), sd, _, _ = self.dough(i)
-        return (y0, x0), sd >= 0
-
-    def box(self, i) -> np.ndarray:
-        (y0, x0), m = self.mask_patch(i)
-        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
-        if rows.size == 0:
-            return np.full(4, np.nan)
-        return np.array(
-            [x0 + cols[0], y0 + rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1], float
-        )
-
-
 # ----------------------------------------------------------------------------- sources
 class DoughFrames:
     """Lazy frame source of a generated dough clip: ``frames[i] -> uint8 [H, W, 3]`` RGB."""
 
-    def __init__(self, plan: _Plan, noise: float):
+    def __init__(self, plan: DoughPlan, noise: float):
         self.plan = plan
         self.noise = float(noise)
         # sensor noise bank, pre-scaled, with the +0.5 of rounding folded in: [K, H, W, 3]
@@ -377,7 +132,7 @@ class DoughFrames:
         p = self.plan
         cx, cy = p.cloth[i, 0], p.cloth[i, 1]
         a, b = 0.55 * p.W, 0.4 * p.H
-        y0, y1, x0, x1 = _patch(cx, cy, a, b, p.H, p.W)
+        y0, y1, x0, x1 = patch_bounds(cx, cy, a, b, p.H, p.W)
         if y1 <= y0 or x1 <= x0:
             return
         Y, X = _grid(y0, y1, x0, x1)
@@ -428,7 +183,7 @@ class DoughFrames:
                 ra, rb, col, tl = 5.5 * size * unit, 5.5 * size * unit, _TOMATO_RGB, 0.0
             else:
                 ra, rb, col, tl = 7.5 * size * unit, 3.6 * size * unit, _BASIL_RGB, tilt + p.rot[i]
-            y0, y1, x0, x1 = _patch(cx, cy, ra, ra, p.H, p.W)
+            y0, y1, x0, x1 = patch_bounds(cx, cy, ra, ra, p.H, p.W)
             if y1 <= y0 or x1 <= x0:
                 continue
             Y, X = _grid(y0, y1, x0, x1)
@@ -456,7 +211,7 @@ class DoughFrames:
         thumb_ang = ang - 0.9
         parts.append((px + np.cos(thumb_ang) * palm_a, py + np.sin(thumb_ang) * palm_a, 12.0 * u, 5.5 * u, thumb_ang))
         for cx, cy, a, b, t in parts:  # each part on its own patch (same colour: order free)
-            y0, y1, x0, x1 = _patch(cx, cy, a, a, p.H, p.W)
+            y0, y1, x0, x1 = patch_bounds(cx, cy, a, a, p.H, p.W)
             if y1 <= y0 or x1 <= x0:
                 continue
             Y, X = _grid(y0, y1, x0, x1)
@@ -469,7 +224,7 @@ class DoughFrames:
 class DoughMasks:
     """Lazy mask source of a generated dough clip: ``masks[i] -> bool [H, W]`` (the whole dough)."""
 
-    def __init__(self, plan: _Plan):
+    def __init__(self, plan: DoughPlan):
         self.plan = plan
 
     def __len__(self) -> int:
@@ -479,7 +234,7 @@ class DoughMasks:
         p = self.plan
         i = int(i) % p.T
         out = np.zeros((p.H, p.W), bool)
-        (y0, x0), m = p.mask_patch(i)
+        (y0, x0), m = p.maskpatch_bounds(i)
         out[y0 : y0 + m.shape[0], x0 : x0 + m.shape[1]] = m
         return out
 
@@ -529,7 +284,7 @@ def make_dough_clip(
     if not max_speed > 0:
         raise ClipError(f"max_speed must be > 0; got {max_speed}")
     lengths = _phase_lengths(phases, n_frames)
-    plan = _Plan(int(seed), (W, H), lengths, float(dough_size), float(growth), float(max_speed),
+    plan = DoughPlan(int(seed), (W, H), lengths, float(dough_size), float(growth), float(max_speed),
                  int(n_toppings))
     boxes = np.stack([plan.box(i) for i in range(plan.T)])  # [T, 4]
     spans, start, seen = [], 0, {}
