@@ -1,39 +1,26 @@
 """The default tracker end to end, and the papers' tracker kept bit for bit as the ``paper`` preset:
 golden boxes of the previous code, a textured target that grows 2x and shrinks back, a target hidden
 behind nothing for 10 frames and shown again elsewhere, compile once, vmap, masks."""
-import hashlib
-
 import jax
 import numpy as np
 import pytest
 
 from jwnn import metrics
 from jwnn.clips import load_clip, make_dough_clip
-from jwnn.clips.clip import Clip
 from jwnn.track import TrackerConfig, start, track
-
-# sha256 of the float32 boxes of the papers' tracker before the levers existed (commit cfe742f):
-# TrackerConfig() of that code on otb_Crossing and on make_dough_clip(seed=0, n_frames=80)
-GOLDEN = {
-    "otb_Crossing": "fd1e2f29fb5d7899a96f25291764444c5889b5e37ab0946783119e6b200bb5bf",
-    "dough": "635cb87319491dd3df67a1ad195c2f36003842f0754622ec5a7a5c4f045cdc8d",
-}
-
-
-def _digest(boxes) -> str:
-    return hashlib.sha256(np.ascontiguousarray(boxes, np.float32).tobytes()).hexdigest()
+from helpers import GOLDEN, digest, grow_clip, occlusion_clip
 
 
 def test_paper_preset_reproduces_the_papers_tracker_on_the_dough_clip():
     res = track(make_dough_clip(seed=0, n_frames=80), TrackerConfig.paper(), progress=False, keep_images=False)
-    assert _digest(res.boxes) == GOLDEN["dough"]
+    assert digest(res.boxes) == GOLDEN["dough"]
 
 
 @pytest.mark.slow
 def test_paper_preset_reproduces_the_papers_tracker_on_a_real_clip(shared_clips):
     clip = load_clip(shared_clips / "otb_Crossing")
     res = track(clip, TrackerConfig.paper(), progress=False, keep_images=False)
-    assert _digest(res.boxes) == GOLDEN["otb_Crossing"]
+    assert digest(res.boxes) == GOLDEN["otb_Crossing"]
 
 
 def test_presets_are_what_they_say():
@@ -47,46 +34,8 @@ def test_presets_are_what_they_say():
     assert TrackerConfig.paper(n=6).preset is None
 
 
-def _background(rng, H, W):
-    bg = np.kron(rng.integers(20, 90, size=(H // 8 + 1, W // 8 + 1, 3)), np.ones((8, 8, 1)))[:H, :W]
-    return np.clip(bg + rng.integers(-10, 10, size=(H, W, 3)), 0, 255)
 
 
-def _texture(size):
-    yy, xx = np.mgrid[0:size, 0:size] / size
-    return np.stack([200 + 40 * np.sin(6 * xx), 120 + 60 * np.cos(5 * yy), 60 + 50 * np.sin(4 * (xx + yy))], -1)
-
-
-def grow_clip(T=60, H=160, W=200, s0=24, seed=0):
-    """A textured square whose side grows to 2x and shrinks back while it drifts."""
-    rng = np.random.default_rng(seed)
-    bg = _background(rng, H, W)
-    frames, boxes = [], []
-    for t in range(T):
-        s = int(round(s0 * (1 + np.sin(np.pi * t / (T - 1)))))
-        cy, cx = H / 2 + 10 * np.sin(t / 9), W / 2 + 15 * np.cos(t / 11)
-        y0, x0 = int(round(cy - s / 2)), int(round(cx - s / 2))
-        im = bg.copy()
-        im[y0:y0 + s, x0:x0 + s] = _texture(s)
-        frames.append(np.clip(im + rng.normal(0, 3, im.shape), 0, 255).astype(np.uint8))
-        boxes.append([x0, y0, s, s])
-    return Clip("grow", np.stack(frames), np.array(boxes, float))
-
-
-def occlusion_clip(T=50, H=160, W=240, s=24, hide=(15, 25), seed=0):
-    """A textured square moving right; gone for frames 15..24; then back far away, moving left."""
-    rng = np.random.default_rng(seed)
-    bg = _background(rng, H, W)
-    frames, boxes = [], []
-    for t in range(T):
-        y0, x0 = (40, 30 + t) if t < hide[0] else (110, 170 - (t - hide[0]))
-        im = bg.copy()
-        visible = not hide[0] <= t < hide[1]
-        if visible:
-            im[y0:y0 + s, x0:x0 + s] = _texture(s)
-        frames.append(np.clip(im + rng.normal(0, 3, im.shape), 0, 255).astype(np.uint8))
-        boxes.append([x0, y0, s, s] if visible else [np.nan] * 4)
-    return Clip("occlusion", np.stack(frames), np.array(boxes, float))
 
 
 def test_default_tracks_a_target_that_grows_2x_and_shrinks_back():

@@ -311,7 +311,7 @@ def test_colour_extent_of_a_blob_larger_than_the_window():
 
 
 def test_box_fit_is_off_without_the_likelihood_code():
-    from test_tracker import blob_clip
+    from helpers import blob_clip
     from jwnn.track import track
 
     clip = blob_clip(T=6, seed=1)

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 
 from jwnn.track import TrackerConfig, build
 from jwnn.track.tracker import ALL_OUTPUTS, BOX_ONLY, EVAL_OUTPUTS, OPTIONAL_OUTPUTS, StepOutput, as_outputs
-from test_tracker import SMALL, blob_clip
+from helpers import SMALL, blob_clip
 
 ALWAYS = [f for f in StepOutput._fields if f not in OPTIONAL_OUTPUTS]
 CONFIGS = {

@@ -6,33 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from jwnn.clips.clip import Clip
 from jwnn.encode.base import Geometry
 from jwnn.mapping import make_mapping
 from jwnn.track import TrackerConfig, build, start, summarize, track
 from jwnn.track.sampling import FrameOf, sample_pixels
 from jwnn.track.tracker import sample_region
+from helpers import SMALL, blob_clip
 from reference import ref_centre_of_mass, ref_forget, ref_mental_image, ref_response_map
-
-SMALL = dict(radius=3, max_cells=16, n=4, cap=4, init_repeats=2, filter="otsu")
-
-
-def blob_clip(T=12, H=64, W=80, size=12, moves=None, seed=0):
-    """A bright textured square on a dark noisy background moving by known integer steps."""
-    rng = np.random.default_rng(seed)
-    moves = moves if moves is not None else rng.integers(-3, 4, size=(T - 1, 2))
-    pos = np.array([H // 2 - size // 2, W // 2 - size // 2])
-    frames, boxes = [], []
-    tex = rng.integers(180, 255, size=(size, size, 3))
-    for t in range(T):
-        if t:
-            pos = np.clip(pos + moves[t - 1], 0, [H - size, W - size])
-        f = rng.integers(0, 60, size=(H, W, 3)).astype(np.uint8)
-        f[pos[0]:pos[0] + size, pos[1]:pos[1] + size] = tex
-        frames.append(f)
-        boxes.append([pos[1], pos[0], size, size])
-    return Clip("blob", np.stack(frames), np.array(boxes, float))
-
 
 def test_follows_a_moving_blob_exactly():
     clip = blob_clip(T=25)
