@@ -40,16 +40,17 @@ MASK_OUTPUTS = {"with": ("mi_centre", "mask"), "without": ("mi_centre",)}  # wha
 
 
 def in_memory(clip):
-    """``clip`` with its frames decoded into one array (what the scan path takes), or itself when they are."""
+    """``clip`` with its frames decoded into one array (so that decoding is out of the timed rollout),
+    or itself when they are."""
     import dataclasses
 
-    from jwnn.track import engine  # the benchmarks import jwnn after setting up the path
+    from jwnn.track.rollout import in_memory as decoded  # the benchmarks import jwnn after setting up the path
 
-    return clip if engine.in_memory(clip) else dataclasses.replace(clip, frames=clip.load_all())
+    return clip if decoded(clip) else dataclasses.replace(clip, frames=clip.load_all())
 
 
 def _scan_ms(config, clip, name: str) -> float:
-    """ms a frame of the whole in-memory ``clip`` through the scan path, with or without the mask."""
+    """ms a frame of the whole in-memory ``clip`` through the compiled rollout, with or without the mask."""
     from jwnn.track import track
 
     return 1e3 / track(clip, config, progress=False, outputs=MASK_OUTPUTS[name], path="scan").fps
@@ -64,7 +65,7 @@ def _medians(t: dict, kinds) -> dict:
 
 
 def scan_mask_cost(config, clip, rounds: int = 3) -> dict:
-    """The mask's cost through the scan path alone (``scan_*`` of :func:`mask_cost`), with the frames
+    """The mask's cost through the compiled rollout alone (``scan_*`` of :func:`mask_cost`), with the frames
     stepped (``frames``: T - 1), so that clips sum by their frames (:func:`mask_share_of`)."""
     clip = in_memory(clip)
     for name in MASK_OUTPUTS:
@@ -101,7 +102,7 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
 
     - ``step_*`` (ms): one compiled step called ``reps`` times on the same state and frame 1 (the state
       is not carried on: every call does frame 1's work);
-    - ``scan_*`` (ms): time per frame of the whole in-memory ``clip`` through the scan path (the steps
+    - ``scan_*`` (ms): time per frame of the whole in-memory ``clip`` through the compiled rollout (the steps
       as the tracker runs them, learning and forgetting included).
 
     ``*_share`` is the mask's part of the time with it: ``1 - without / with`` (the fps it costs)."""

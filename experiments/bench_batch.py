@@ -9,9 +9,9 @@ tracking is timed. All runs use the default TrackerConfig and one common retina 
 the clips' own grids), so they share one compiled step:
 
 - scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
-  as one ``lax.scan`` (``jwnn.track.engine.scan_clip``; ``one_clip``: clip 0, ``alone_in_turn``: every
-  clip alone, one after the other) vs all of them through ``scan_clips``: as concurrent scans
-  (``concurrent``, its default: ``--threads`` at a time) and as the scan vmapped over chunks of
+  through the compiled rollout (``jwnn.track.rollout.rollout``; ``one_clip``: clip 0, ``alone_in_turn``: every
+  clip alone, one after the other) vs all of them through ``jwnn.track.batch.rollout_batch``: as concurrent rollouts
+  (``concurrent``, its default: ``--threads`` at a time) and as the rollout's chunks vmapped over
   ``--lanes`` clips and all at once (``vmapL``); total frames/s, the ratios to one clip alone, and
   whether the batched boxes equal the clip's boxes alone (every clip; ``scan_batch_parts_from_alone``
   names those that do not);
@@ -35,7 +35,7 @@ integer counts batch exactly (boxes equal alone) but slower than one clip's scan
 frame (the batched step is several times slower than one clip's). Its boxes are the clips' alone
 too, every clip with ``--lanes 2, 4`` and all at once, since grey's products are rounded apart and the
 score maps are summed in fixed point (before, 10 of the 16 parted with ``--lanes 2`` and 15 all at
-once: ``jwnn.track.engine.scan_clips``' docstring). The lane scheduler's batch on 4 devices equals
+once: ``jwnn.track.batch.rollout_batch``' docstring, then ``scan_clips``'). The lane scheduler's batch on 4 devices equals
 the batch on 1 and each clip alone since the scale probes' sizes are rounded apart (1407974; before,
 the 16-wide step parted from the clip alone by an ulp, 3e-5 px).
 """
@@ -112,14 +112,15 @@ def padded(clips):
 
 def scan_runs(clips, config, grid, repeats, lanes, threads=None):
     """Total frames/s through the scan path, ``repeats`` times interleaved: one clip alone (clip 0),
-    every clip alone one after the other, all of them as concurrent scans (``scan_clips``' default,
+    every clip alone one after the other, all of them as concurrent scans (``rollout_batch``' default,
     ``threads`` at a time) and as vmapped chunks of each of ``lanes`` clips; and whether the batched
     boxes equal each clip's alone, and the clips whose boxes do not (every clip, every way)."""
-    from jwnn.track import engine
+    from jwnn.track.batch import rollout_batch
+    from jwnn.track.rollout import rollout
     from jwnn.track.tracker import BOX_ONLY
 
     frames, boxes, hw = padded(clips)
-    alone = lambda k: engine.scan_clip(config, frames[k], boxes[k], BOX_ONLY, grid, hw[k])
+    alone = lambda k: rollout(config, frames[k], boxes[k], BOX_ONLY, grid=grid, frame_hw=hw[k])
     ref = [alone(k) for k in range(len(clips))]  # compiles; the reference boxes
     runs = {"one_clip": [], "alone_in_turn": [], "concurrent": [], **{f"vmap{L}": [] for L in lanes}}
     parted = {"concurrent": set(), **{f"vmap{L}": set() for L in lanes}}  # clips whose boxes differ from alone
@@ -128,11 +129,11 @@ def scan_runs(clips, config, grid, repeats, lanes, threads=None):
         runs["one_clip"].append(alone(0).timing.fps)
         seq = [alone(k).timing for k in range(len(clips))]
         runs["alone_in_turn"].append(sum(t.stepped for t in seq) / sum(t.step_seconds for t in seq))
-        b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, threads=threads)
+        b = rollout_batch(config, frames, boxes, BOX_ONLY, grid, hw, threads=threads)
         runs["concurrent"].append(b.timing.fps)
         parted["concurrent"] |= differ(b)
         for L in lanes:
-            b = engine.scan_clips(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
+            b = rollout_batch(config, frames, boxes, BOX_ONLY, grid, hw, lanes=L)
             runs[f"vmap{L}"].append(b.timing.fps)
             parted[f"vmap{L}"] |= differ(b)
     return runs, parted
@@ -190,7 +191,7 @@ def main():
         return
     import jax
 
-    from jwnn.track.engine import usable_cores
+    from jwnn.track.rollout import usable_cores
 
     config, clips, grid = setup(args)
     before = load_state()

@@ -2,7 +2,7 @@
 ``track`` on the built-in clip decoded into memory (and the step with only the outputs the harness
 scores, ``eval_step_ms``: box, MI centre, mask; and the object mask's share of the default's time,
 ``default_mask``, :func:`_timing.mask_cost`), through the host loop (a step call a frame) and
-through the scan path (the clip as one ``lax.scan``), ``--repeats`` times interleaved, the best of each
+through the compiled rollout (``jwnn.track.rollout``: chunks of 32 frames a compiled call), ``--repeats`` times interleaved, the best of each
 (fps by the one rule of :mod:`jwnn.timing`: frames stepped after the first / seconds stepping them,
 compile and decode apart; both paths give the same boxes, checked here). Prints one JSON line. The
 CPU may be shared: the figures are lower bounds, the ratios are measured in the same process.
@@ -85,7 +85,7 @@ def main():
     ap.add_argument("--real", type=Path, default=REAL_CLIP,
                     help="a real clip also timed with the default (skipped when it is not there)")
     args = ap.parse_args()
-    clip = in_memory(make_dough_clip(seed=0))  # the scan path takes it
+    clip = in_memory(make_dough_clip(seed=0))  # decoded once, out of the timed runs
     paper = TrackerConfig.paper()
     box70 = np.array([clip.first_box[0], clip.first_box[1], 70.0, 70.0])  # the paper's 70 x 70 retina
     default = TrackerConfig()

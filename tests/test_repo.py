@@ -23,9 +23,9 @@ def test_no_shared_data_committed():
     assert not [f for f in files if f.lower().endswith((".jpg", ".jpeg", ".mp4", ".webm", ".npz", ".onnx"))]
 
 
-def test_readme_commands_match_the_parser():
-    """Every option README's command-line block names exists on its subcommand, and its --set /
-    --sweep examples read in the settings grammar."""
+def test_cli_doc_commands_match_the_parser():
+    """Every option the command-line block of docs/cli.md names exists on its subcommand, and its
+    --set / --sweep examples read in the settings grammar."""
     import argparse
 
     from jwnn import settings
@@ -33,15 +33,15 @@ def test_readme_commands_match_the_parser():
 
     sub = argparse.ArgumentParser(prog="jwnn").add_subparsers()
     helps = {p.prog.split()[-1]: p.format_help() for p in (c.add_parser(sub) for c in COMMANDS)}
-    readme = (ROOT / "README.md").read_text()
-    block = re.search(r"## Command line\n\n```bash\n(.*?)```", readme, re.S).group(1)
+    doc = (ROOT / "docs" / "cli.md").read_text()
+    block = re.search(r"## Command line\n\n```bash\n(.*?)```", doc, re.S).group(1)
     lines = [line.split("#")[0] for line in block.splitlines() if line.startswith("jwnn ")]
     assert {line.split()[1] for line in lines} == set(helps)
     examples = 0
     for line in lines:
         command = line.split()[1]
         for opt in re.findall(r"(?<![\w-])--[a-z][a-z-]*", line):
-            assert re.search(rf"(?<![\w-]){opt}\b", helps[command]), f"README: jwnn {command} {opt} does not exist"
+            assert re.search(rf"(?<![\w-]){opt}\b", helps[command]), f"docs/cli.md: jwnn {command} {opt} does not exist"
         for option, items in re.findall(r"(--set|--sweep) ((?:[\w.]+=\S+ ?)+)", line):
             items = [i[:-1] if i.count("]") > i.count("[") else i for i in items.split()]
             (settings.parse_grid if option == "--sweep" else settings.parse)(items, option)
