@@ -52,7 +52,7 @@ class Timing(NamedTuple):
     step_seconds: float  # time spent stepping frames 1..T-1 (compile and decode excluded)
     compile_seconds: float = 0.0  # building, initialising and compiling (before the first step)
     decode_seconds: float = 0.0  # reading / decoding frames 1..T-1 (frame 0 is part of the set-up)
-    path: str = "host"  # "host": one step call a frame; "scan": the clip as one lax.scan; "batch": lanes
+    path: str = "host"  # "host": one step call a frame; "scan": the compiled rollout (chunks of frames); "batch": lanes
     clips: int = 1  # clips of ``frames`` frames each stepped together (a batch)
 
     @property
@@ -65,7 +65,9 @@ class Timing(NamedTuple):
 
     @property
     def end_to_end_fps(self) -> float:
-        """Frames stepped over stepping plus decoding time (compilation still apart)."""
+        """Frames stepped over stepping plus decoding time (compilation still apart). Where frames
+        are decoded while the step runs (the rollout's reader), ``decode_seconds`` is only the time
+        the step waited for them, so this is the wall time of frames 1..T-1."""
         return fps(self.stepped, self.step_seconds + self.decode_seconds)
 
     def record(self) -> dict:

@@ -1,4 +1,5 @@
 """Clip, loaders and their error messages; the real clips in ../shared/clips (first/last frame only)."""
+import json
 import warnings
 from pathlib import Path
 
@@ -231,7 +232,8 @@ def test_video(tmp_path):
 # ----------------------------------------------------------------------------- real clips
 def test_real_clips(shared_clips):
     roots = list_clips(shared_clips)
-    assert len(roots) == 20
+    listed = sorted(s["name"] for s in json.loads((shared_clips / "manifest.json").read_text())["sequences"])
+    assert [p.name for p in roots] == listed  # every clip of the manifest (31 on 2026-12-22), nothing else
     assert [p.name for p in roots] == sorted(p.name for p in roots)
     for root in roots:
         with warnings.catch_warnings():

@@ -69,7 +69,7 @@ def test_track_is_callable_whatever_is_imported_first():
         "print(callable(jwnn.track), track is jwnn.track, mask.__name__, rollout.__name__)\n"
         "print(list(inspect.signature(jwnn.track).parameters)[:2])\n"
     )
-    assert out.splitlines() == ["True True jwnn.track.mask jwnn.track.engine", "['clip', 'config']"]
+    assert out.splitlines() == ["True True jwnn.track.mask jwnn.track.rollout", "['clip', 'config']"]
 
 
 def readme_example() -> str:

@@ -10,8 +10,9 @@ as a stream of its own, one chunk behind the tracker (nothing the tracker does r
 masks and boxes bit for bit as the segmenter inside the step.
 
 Timing (:mod:`jwnn.timing`): ``compile_seconds`` is building, initialising and compiling;
-``decode_seconds`` the reader's time (decoding and the copy to the device); ``step_seconds`` the
-loop's wall time less the time it waited for a chunk to be read.
+``decode_seconds`` the time the loop waited for a chunk to be read (decoding hidden behind the
+steps is not counted); ``step_seconds`` the loop's wall time less those waits. Their sum is the wall
+time of frames 1..T-1 (``Timing.end_to_end_fps``).
 """
 from __future__ import annotations
 
