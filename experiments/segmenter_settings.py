@@ -9,7 +9,7 @@ them for its run (read when the step is traced; the built trackers are cleared b
 and puts them back. The boxes do not change with them (nothing the tracker does reads the
 segmenter), so a variant moves only the masks.
 
-The time is the segmenter alone: :func:`jwnn.track.segment.follow` over the dough clip's frames in
+The time is the segmenter alone: :func:`jwnn.track.segment.step` over the dough clip's frames in
 one ``lax.scan`` (its boxes the truth), learning every frame and learning none, the median of
 ``--rounds`` interleaved rounds (the variants' runs alternate, so the shared CPU's load hits all
 alike); ``*_ratio`` is against the first variant's (the defaults) in each round.
@@ -93,7 +93,7 @@ def masks_j_f(clips, config: TrackerConfig) -> list[dict]:
 
 
 def segmenter_scan(clip, cells: int, threshold: float):
-    """A compiled ``learn -> masks`` of :func:`jwnn.track.segment.follow` over the first
+    """A compiled ``learn -> masks`` of :func:`jwnn.track.segment.step` over the first
     :data:`TIMED_FRAMES` frames of ``clip`` from its first box (the model of frame 0)."""
     n = min(TIMED_FRAMES, len(clip))
     frames = jax.device_put(np.stack([np.asarray(clip.frame(i)) for i in range(n)]))
@@ -104,7 +104,7 @@ def segmenter_scan(clip, cells: int, threshold: float):
 
     def run(learn):
         def body(m, t):
-            mask, m = segment.follow(m, FrameOf(frames, t), boxes[t], hw, cells, threshold, learn)
+            mask, m = segment.step(m, FrameOf(frames, t), boxes[t], hw, cells, threshold, learn)
             return m, mask
         return jax.lax.scan(body, model, jnp.arange(1, n))[1]
 

@@ -12,6 +12,7 @@ def digits():
     return load_digits(return_X_y=True)
 
 
+@pytest.mark.slow
 def test_digits_accuracy_over_five_seeds(digits):
     X, y = digits
     accs = []

@@ -67,6 +67,7 @@ def cut(path: Path, n: int) -> None:
 
 
 # ----------------------------------------------------------------------------- frames that fail mid-clip
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["empty", "truncated"])
 def test_bad_frame_mid_clip_keeps_what_was_tracked(otb, tmp_path, capfd, damage):
     frame = otb / "img" / "0012.jpg"  # frame index 11
@@ -96,6 +97,7 @@ def test_follow_keeps_what_was_followed(otb, tmp_path, capfd):
     assert "followed dough: 14 frames" in stdout
 
 
+@pytest.mark.slow
 def test_skip_bad_frames_skips_and_counts(otb, tmp_path, capfd):
     cut(otb / "img" / "0012.jpg", 500)
     (otb / "img" / "0020.jpg").write_bytes(b"")
@@ -223,6 +225,7 @@ def test_rerun_removes_stale_outputs(otb, tmp_path, capfd):
 
 
 # ----------------------------------------------------------------------------- eval
+@pytest.mark.slow
 def test_eval_failures_exit_codes_and_resume_settings(otb_master, tmp_path, capfd, monkeypatch):
     from jwnn.evaluate import registry
 

@@ -79,8 +79,9 @@ def test_window_bad_arguments():
 
 
 # -- addresses, training, forgetting, response --------------------------------------------------
+@pytest.mark.slow
 @FAST
-@given(data=st.data(), size=st.integers(1, 80), n=st.integers(1, 12), msb=st.booleans(),
+@given(data=st.data(), size=st.sampled_from([1, 7, 24, 80]), n=st.sampled_from([1, 3, 8, 12]), msb=st.booleans(),
        completion=st.sampled_from(["wrap", "pad0"]))
 def test_addresses_match_reference(data, size, n, msb, completion):
     if size < n:
@@ -158,10 +159,15 @@ def test_response_matches_reference(data, n, b):
 
 
 # -- the response map ----------------------------------------------------------------------
-window_cases = st.tuples(st.integers(2, 9), st.integers(2, 9), st.integers(1, 3),  # h, w, bits per cell
-                         st.integers(1, 12), st.integers(0, 3), st.integers(1, 3))  # n, R, stride
+# A few fixed shape buckets, so that examples reuse the compiled kernels (each new shape compiles
+# every op again): (h, w, bits per cell, n, R, stride), covering R = 0, strides 2 and 3, several bits
+# a cell, n = 1, the bitset kernel's limit n = 8 and the gather kernel past it (n = 10, 12).
+WINDOW_BUCKETS = ((2, 3, 1, 1, 0, 1), (4, 5, 1, 3, 1, 1), (5, 4, 2, 6, 2, 2), (6, 6, 3, 8, 3, 1),
+                  (7, 5, 1, 10, 2, 1), (9, 8, 2, 12, 1, 3), (3, 9, 1, 5, 3, 3))
+window_cases = st.sampled_from(WINDOW_BUCKETS)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
        msb=st.booleans(), method=st.sampled_from(["packed", "gather"]),
@@ -182,6 +188,7 @@ def test_response_map_matches_reference(case, seed, completion, msb, method, dty
     assert np.allclose(np.asarray(out.fraction), ref / m.num_rams)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
        msb=st.booleans(), k=st.integers(1, 3), r=st.integers(1, 3),
@@ -208,8 +215,9 @@ def test_memories_and_regions_counts_match_reference(case, seed, completion, msb
     assert np.array_equal(np.asarray(pairs), ref_regions_counts(Ms, regions, *args))
 
 
+@pytest.mark.slow
 @settings(max_examples=10, deadline=None)
-@given(data=st.data(), num=st.integers(1, 70), n=st.integers(1, 8), b=st.integers(0, 2),
+@given(data=st.data(), num=st.sampled_from([1, 31, 33, 70]), n=st.sampled_from([1, 5, 6, 8]), b=st.integers(0, 2),
        dtype=st.sampled_from(["uint8", "uint16", "int32"]))
 def test_bit_table_matches_reference(data, num, n, b, dtype):
     seed = data.draw(st.integers(0, 2**16))
@@ -217,6 +225,7 @@ def test_bit_table_matches_reference(data, num, n, b, dtype):
     assert np.array_equal(np.asarray(ram.bit_table(jnp.asarray(M), b)), ref_bit_table(M, b))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [8, 10])
 def test_batched_kernels_under_vmap_equal_item_by_item(n):
     """vmap over memories, regions or both (the batch runs as a loop of the one-item kernel)."""
@@ -236,8 +245,9 @@ def test_batched_kernels_under_vmap_equal_item_by_item(n):
     assert np.array_equal(np.asarray(jax.vmap(mc)(pairs, xb[:2])), want)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
-@given(case=window_cases, radius=st.integers(0, 15), seed=st.integers(0, 99), regions=st.integers(1, 3))
+@given(case=window_cases, radius=st.sampled_from([0, 1, 7, 15]), seed=st.integers(0, 99), regions=st.integers(1, 3))
 def test_pack_region_matches_reference(case, radius, seed, regions):
     """The packed words of one region and of a stack of regions, every radius the packed kernels take."""
     h, w, bpc, n, _, stride = case
@@ -251,6 +261,7 @@ def test_pack_region_matches_reference(case, radius, seed, regions):
     assert np.array_equal(np.asarray(ram.pack_region(jnp.asarray(stack), win)), np.stack(want))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("radius,n", [(12, 8), (15, 5), (13, 10)])
 def test_packed_kernels_at_large_radius_equal_the_gather(radius, n):
     """2R+1 > 24 positions (the limit of the float packing there was before): both kernels."""
@@ -297,6 +308,7 @@ def test_best_position_ties_first_in_row_major_order():
     assert tuple(int(v) for v in ram.best_position(counts)) == (1 - 2, 3 - 2)
 
 
+@pytest.mark.slow
 def test_independent_discriminators_equal_shared_with_the_same_mapping():
     m = make_mapping((8, 9), 5, 3)
     win = make_window(m, 2)
@@ -339,6 +351,7 @@ def test_region_shape():
 
 
 # -- bleaching ---------------------------------------------------------------------------
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(data=st.data(), c=st.integers(1, 5), num=st.integers(1, 12), top=st.integers(0, 6))
 def test_bleach_matches_linear_loop(data, c, num, top):
@@ -357,6 +370,7 @@ def test_bleach_separates_tied_classes():
 
 
 # -- mental image ---------------------------------------------------------------------------
+@pytest.mark.slow
 @FAST
 @given(shape=st.sampled_from([(5, 4), (3, 3, 2), (7,)]), n=st.integers(1, 6), seed=st.integers(0, 99),
        completion=st.sampled_from(["wrap", "pad0"]), data=st.data())

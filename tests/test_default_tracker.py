@@ -11,6 +11,7 @@ from jwnn.track import TrackerConfig, start, track
 from helpers import GOLDEN, digest, grow_clip, occlusion_clip
 
 
+@pytest.mark.slow
 def test_paper_preset_reproduces_the_papers_tracker_on_the_dough_clip():
     res = track(make_dough_clip(seed=0, n_frames=80), TrackerConfig.paper(), progress=False, keep_images=False)
     assert digest(res.boxes) == GOLDEN["dough"]
@@ -38,6 +39,7 @@ def test_presets_are_what_they_say():
 
 
 
+@pytest.mark.slow
 def test_default_tracks_a_target_that_grows_2x_and_shrinks_back():
     clip = grow_clip()
     res = track(clip, TrackerConfig(), progress=False, keep_images=False)
@@ -47,6 +49,7 @@ def test_default_tracks_a_target_that_grows_2x_and_shrinks_back():
     assert res.outputs.scale.shape == (len(clip), 2)
 
 
+@pytest.mark.slow
 def test_default_reacquires_a_target_shown_again_elsewhere():
     clip = occlusion_clip()
     res = track(clip, TrackerConfig(), progress=False, keep_images=False)
@@ -58,6 +61,7 @@ def test_default_reacquires_a_target_shown_again_elsewhere():
     assert np.all(iou[25 + back[0]:] > 0.5)  # and kept
 
 
+@pytest.mark.slow
 def test_default_compiles_once_and_vmaps_over_clips():
     clip = grow_clip(T=8)
     cfg = TrackerConfig()
@@ -73,6 +77,7 @@ def test_default_compiles_once_and_vmaps_over_clips():
     assert np.allclose(o2.box[0], o1.box) and np.allclose(o2.box[1], o1.box)
 
 
+@pytest.mark.slow
 def test_default_mask_is_the_target_support():
     clip = grow_clip(T=6)
     res = track(clip, TrackerConfig(), progress=False, keep_images=False)

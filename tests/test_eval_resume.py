@@ -90,6 +90,7 @@ def _report(out: Path) -> dict:
     return {"report": _drop_fps(json.loads((out / "report.json").read_text())), "md": md}
 
 
+@pytest.mark.slow
 def test_eval_killed_at_random_points_resumes_to_the_same_results(tmp_path):
     clips = tmp_path / "clips"
     for k in range(N_CLIPS):

@@ -87,6 +87,7 @@ def bad_clip():
     return Clip("bad", _BadFrames(a, 7), a.boxes)
 
 
+@pytest.mark.slow
 def test_sharded_batch_equals_one_device_and_one_clip_at_a_time():
     p = subprocess.run([sys.executable, "-c", SHARDED, "x", str(REPO / "tests")], capture_output=True,
                        text=True, timeout=240, cwd=REPO,
@@ -104,6 +105,7 @@ def test_sharded_batch_equals_one_device_and_one_clip_at_a_time():
         assert r["four_vs_single"] == 0.0, (name, r)
 
 
+@pytest.mark.slow
 def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
     clips = small_clips()
     grid = (12, 12)
@@ -146,6 +148,7 @@ def test_common_grid_batch_writes_files_resumes_and_masks(tmp_path):
     assert drop(again[clips[1].name]["metrics"]) == pytest.approx(drop(recs[clips[1].name]["metrics"]), nan_ok=True)
 
 
+@pytest.mark.slow
 def test_sweep_in_one_run_and_best(tmp_path):
     clips = small_clips()[:2]
     grid = parse_grid(["policy=forget,frozen"])
@@ -171,6 +174,7 @@ def free_port():
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_processes_split_and_gather(tmp_path):
     clips = small_clips()[:3]
     root = tmp_path / "clips"

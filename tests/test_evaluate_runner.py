@@ -71,6 +71,7 @@ def test_every_path_scores_the_same_boxes_alike(clip, tmp_path):
     assert runner.is_complete(tmp_path, "replay", clip.name, len(clip))
 
 
+@pytest.mark.slow
 def test_drasiw_adapter_matches_track(clip, tmp_path):
     from jwnn.track import track
 

@@ -371,6 +371,7 @@ def test_otsu_threshold_matches_numpy_and_cv2(g):
         assert int(t_cv) == t
 
 
+@pytest.mark.slow
 @PROP
 @given(rgb_images)
 def test_grey_matches_cv2(img):
@@ -380,6 +381,7 @@ def test_grey_matches_cv2(img):
     np.testing.assert_allclose(grey(img.astype(np.float32)), img @ np.array([0.299, 0.587, 0.114]), atol=1e-3)
 
 
+@pytest.mark.slow
 @PROP
 @given(hnp.arrays(np.uint8, st.tuples(st.integers(1, 3), st.integers(1, 12), st.integers(1, 12), st.just(3))))
 def test_grey_is_numpys_float32_bit_for_bit_in_every_compilation(imgs):

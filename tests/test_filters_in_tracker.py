@@ -36,6 +36,7 @@ def square_clip(H=48, W=64, size=12, seed=0):
     return Clip("square", np.stack(frames), np.array(boxes, float))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(FILTERS))
 def test_tracker_runs_and_follows_with_every_filter(name):
     clip = square_clip()
@@ -56,6 +57,7 @@ def test_tracker_runs_and_follows_with_every_filter(name):
     assert trk.step._cache_size() <= before + 1
 
 
+@pytest.mark.slow
 def test_filter_settings_reach_the_tracker():
     clip = square_clip(seed=1)
     # Kirsch with a threshold above any contrast in the clip sees nothing but the padding: no edges

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("jax", "cv2", "onnx", "got10k", "sklearn", "matplotlib")
 OPTIONAL = ("onnx", "got10k", "sklearn")
@@ -83,6 +85,7 @@ def readme_example() -> str:
 SMALL = "jwnn.TrackerConfig(max_cells=8, radius=4, mask_cells=32)"
 
 
+@pytest.mark.slow
 def test_readme_example_runs_and_gives_one_box_a_frame():
     code = readme_example()
     assert len(code.strip().splitlines()) <= 12

@@ -35,6 +35,7 @@ def test_materialize_takes_integers_only():
         materialize(jnp.ones(3))
 
 
+@pytest.mark.slow
 def test_the_switch_makes_it_the_identity_and_a_step_the_same(monkeypatch):
     """``fusion.ENABLED = False`` (what bench_speed compares against): no conditional, the same step."""
     from jwnn import fusion

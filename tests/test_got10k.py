@@ -34,6 +34,7 @@ def clips(shared_clips):
     return [load_clip(shared_clips / n).subclip(0, FRAMES) for n in CLIPS]
 
 
+@pytest.mark.slow
 def test_wrapper_track_gives_jwnn_tracks_boxes(shared_clips, tmp_path):
     """got10k's own Tracker.track loop (PIL frames) around 'drasiw' == the `jwnn track` command."""
     from jwnn import cli
@@ -47,6 +48,7 @@ def test_wrapper_track_gives_jwnn_tracks_boxes(shared_clips, tmp_path):
     np.testing.assert_array_equal(np.round(boxes, 2), cli_boxes)
 
 
+@pytest.mark.slow
 def test_wrapper_in_a_got10k_experiment_gives_the_harness_boxes(peer, clips, tmp_path):
     runner.run([peer], clips, tmp_path / "jwnn", progress=False)
     exp = g.ExperimentClips(clips, result_dir=tmp_path / "g10k", report_dir=tmp_path / "g10k-reports")

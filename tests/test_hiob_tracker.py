@@ -36,6 +36,7 @@ def run(tracker, frames, gt):
     return np.array([gt[0]] + [tracker.update(f) for f in frames[1:]])
 
 
+@pytest.mark.slow
 def test_tiny_tracker_follows_a_textured_target():
     frames, gt = textured_clip(30)
     tr = HiobTracker("hiob-tiny", strategy="hgc", seed=0, **TINY)
@@ -53,6 +54,7 @@ def test_tiny_tracker_follows_a_textured_target():
     assert all(v >= 0 for v in tr.timings.values())
 
 
+@pytest.mark.slow
 def test_same_seed_same_boxes():
     frames, gt = textured_clip(6, seed=3)
     a = run(HiobTracker("a", seed=5, **TINY), frames, gt)

@@ -21,6 +21,7 @@ TINY_WNN = dict(vgg="tiny", s=64, n_features=12, sel_steps=10, n_candidates=300,
 
 
 # ------------------------------------------------------------------ binarisation
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(st.integers(1, 6), st.integers(1, 5), st.integers(1, 4), st.integers(0, 2**31 - 1), st.booleans())
 def test_thresholds_and_thermometer_match_numpy(m, channels, levels, seed, sparse):
@@ -41,6 +42,7 @@ def test_thresholds_rejects_zero_levels():
 
 
 # ------------------------------------------------------------------ addresses and memories
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None)
 @given(st.sampled_from([4, 7, 33]), st.sampled_from([4, 6]), st.sampled_from([1, 3]), st.sampled_from([3, 4]),
        st.integers(0, 1000))
@@ -57,6 +59,7 @@ def test_cell_addresses_match_numpy(m, bits_per_cell, patch, n, seed):
                                                            msb=mapping.bit_order == "msb"))
 
 
+@pytest.mark.slow
 @settings(max_examples=10, deadline=None)
 @given(st.sampled_from([1, 5]), st.sampled_from([1, 3]), st.integers(0, 2**31 - 1), st.floats(0.0, 1.0))
 def test_masked_frequencies_match_numpy(m, num, seed, p_keep):
@@ -98,6 +101,7 @@ def test_box_cells_and_learn_and_response():
     np.testing.assert_allclose(mask, np.clip(resp / 0.5, 0, 1), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_distinct_object_bits_respond_inside_the_box():
     m, b = 12, 16
     rng = np.random.default_rng(1)
@@ -150,6 +154,7 @@ def test_nano_backbone_shapes():
 
 
 # ------------------------------------------------------------------ the tracker
+@pytest.mark.slow
 def test_tiny_wnn_follows_a_textured_target():
     frames, gt = textured_clip(30)
     tr = HiobWnnTracker("hiob-wnn-tiny", strategy="hgc", seed=0, backbone="conv3", **TINY_WNN)

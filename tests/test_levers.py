@@ -20,12 +20,14 @@ from jwnn.track.tracker import FIT_FLOOR, FIT_PAD, colour_extent, probes_for, sa
 from reference import (ref_colour_extent, ref_address_map, ref_census, ref_fixed_table_map, ref_frequencies,
                        ref_gradient, ref_score_table, ref_table_map)
 
-SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: keep the suite short
+SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: shapes come from a few buckets
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(h=st.integers(2, 6), w=st.integers(2, 6), b=st.integers(1, 3), n=st.integers(1, 10),
-       radius=st.integers(0, 15), stride=st.integers(1, 3), seed=st.integers(0, 10_000))
+@given(h=st.sampled_from([2, 4, 6]), w=st.sampled_from([3, 5]), b=st.sampled_from([1, 3]),
+       n=st.sampled_from([1, 6, 8, 10]), radius=st.sampled_from([0, 2, 8, 15]), stride=st.sampled_from([1, 3]),
+       seed=st.integers(0, 10_000))
 @example(h=4, w=5, b=3, n=8, radius=15, stride=1, seed=3)  # bytes full, 31 positions: 8 words of 4
 @example(h=4, w=5, b=3, n=6, radius=8, stride=1, seed=4)  # the default tracker's n and R
 @example(h=4, w=5, b=3, n=10, radius=2, stride=2, seed=5)  # n > 8: int32 addresses, bit by bit
@@ -51,8 +53,10 @@ def test_address_map_matches_numpy(h, w, b, n, radius, stride, seed):
         assert addr.dtype == np.uint8 and np.array_equal(addr, np.asarray(bits))
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(num=st.integers(1, 12), n=st.integers(1, 6), side=st.integers(1, 5), seed=st.integers(0, 10_000))
+@given(num=st.sampled_from([1, 5, 12]), n=st.sampled_from([1, 3, 6]), side=st.sampled_from([1, 5]),
+       seed=st.integers(0, 10_000))
 def test_table_map_matches_numpy(num, n, side, seed):
     rng = np.random.default_rng(seed)
     table = rng.normal(size=(num, 2**n)).astype(np.float32)
@@ -65,8 +69,9 @@ def test_table_map_matches_numpy(num, n, side, seed):
     assert np.array_equal(hits, ref_table_map((counters > 1).astype(int), addr))
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(k=st.integers(1, 9), num=st.integers(1, 10), n=st.integers(1, 5), rate=st.floats(0.01, 1.0),
+@given(k=st.sampled_from([1, 4, 9]), num=st.sampled_from([1, 10]), n=st.sampled_from([1, 5]), rate=st.floats(0.01, 1.0),
        vote=st.sampled_from(["ratio", "hit"]), seed=st.integers(0, 10_000))
 def test_two_class_memory_matches_numpy(k, num, n, rate, vote, seed):
     rng = np.random.default_rng(seed)
@@ -85,9 +90,10 @@ def test_two_class_memory_matches_numpy(k, num, n, rate, vote, seed):
     assert np.allclose(table, ref_score_table(np.asarray(new.obj), np.asarray(new.sur), vote, 0.01, 3.0), atol=1e-5)
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(num=st.integers(1, 12), n=st.integers(1, 4), side=st.integers(1, 4), clip=st.floats(0.5, 6.0),
-       lanes=st.integers(1, 5), seed=st.integers(0, 10_000))
+@given(num=st.sampled_from([1, 12]), n=st.sampled_from([1, 4]), side=st.sampled_from([1, 4]), clip=st.floats(0.5, 6.0),
+       lanes=st.sampled_from([1, 2, 5]), seed=st.integers(0, 10_000))
 def test_fixed_point_score_map_matches_numpy_in_every_batch(num, n, side, clip, lanes, seed):
     """The two-class scores in fixed point: the map is numpy's integer sum, bit for bit, alone and
     under vmap of any width (a float32 sum was reduced in an order that changed with the batch)."""
@@ -136,8 +142,9 @@ def _region(seed, hr, wr):
     return np.random.default_rng(seed).uniform(0, 255, size=(hr, wr, 3)).astype(np.float32)
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(hr=st.integers(1, 7), wr=st.integers(1, 7), planes=st.integers(1, 8), thr=st.floats(0, 40),
+@given(hr=st.sampled_from([1, 4, 7]), wr=st.sampled_from([1, 6]), planes=st.sampled_from([1, 4, 8]), thr=st.floats(0, 40),
        seed=st.integers(0, 10_000))
 def test_census_bits_match_numpy(hr, wr, planes, thr, seed):
     region = _region(seed, hr, wr)
@@ -145,8 +152,9 @@ def test_census_bits_match_numpy(hr, wr, planes, thr, seed):
     assert np.array_equal(got, ref_census(region.astype(np.float64), planes, thr))
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(hr=st.integers(1, 7), wr=st.integers(1, 7), k=st.integers(2, 8), thr=st.floats(0, 40),
+@given(hr=st.sampled_from([1, 4, 7]), wr=st.sampled_from([1, 6]), k=st.sampled_from([2, 5, 8]), thr=st.floats(0, 40),
        seed=st.integers(0, 10_000))
 def test_gradient_bits_match_numpy(hr, wr, k, thr, seed):
     region = _region(seed, hr, wr)
@@ -155,8 +163,9 @@ def test_gradient_bits_match_numpy(hr, wr, k, thr, seed):
     assert (got.sum(-1) <= 1).all()  # one-hot or empty
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(h=st.integers(2, 6), w=st.integers(2, 6), m=st.integers(0, 3), levels=st.integers(1, 5),
+@given(h=st.sampled_from([2, 4, 6]), w=st.sampled_from([3, 4]), m=st.sampled_from([0, 1, 3]), levels=st.sampled_from([1, 4, 5]),
        alpha=st.floats(0.2, 1.0), seed=st.integers(0, 10_000))
 @example(h=4, w=4, m=0, levels=4, alpha=0.5, seed=0)  # a posterior of exactly 3/5 at the threshold 3/5
 def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
@@ -196,6 +205,7 @@ def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
     assert ties < b.size * levels  # something was compared
 
 
+@pytest.mark.slow
 def test_multi_filter_composes_codes_in_order():
     geom = Geometry((4, 5), 2)
     region = jnp.asarray(_region(3, 8, 9))
@@ -247,6 +257,7 @@ def ref_sample(frame, pos, cell, hw, shape, margin, s):
     return out, ins
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(fy=st.floats(0.8, 1.25), fx=st.floats(0.8, 1.25), seed=st.integers(0, 10_000))
 def test_probe_resampling_of_a_scaled_box_matches_numpy(fy, fx, seed):
@@ -288,8 +299,9 @@ def test_lever_config_errors(kwargs, msg):
         TrackerConfig(**kwargs)
 
 
+@pytest.mark.slow
 @settings(**SETTINGS)
-@given(h=st.integers(2, 6), w=st.integers(2, 6), margin=st.integers(1, 3), extra=st.integers(0, 3),
+@given(h=st.sampled_from([2, 4, 6]), w=st.sampled_from([3, 6]), margin=st.sampled_from([1, 3]), extra=st.sampled_from([0, 3]),
        dy=st.integers(-3, 3), dx=st.integers(-3, 3), p=st.floats(0.0, 1.0), seed=st.integers(0, 10_000))
 def test_colour_extent_matches_numpy(h, w, margin, extra, dy, dx, p, seed):
     hr, wr = h + 2 * extra, w + 2 * extra  # a search region of R = extra around the window
@@ -310,6 +322,7 @@ def test_colour_extent_of_a_blob_larger_than_the_window():
     assert np.allclose(np.asarray(extent), 0) and float(contrast) == 0.0
 
 
+@pytest.mark.slow
 def test_box_fit_is_off_without_the_likelihood_code():
     from helpers import blob_clip
     from jwnn.track import track

@@ -39,6 +39,7 @@ def clips_dir(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_records_go_to_the_result_store_and_resume(clips_dir, tmp_path, monkeypatch):
     configs = {"small": SMALL, "small cap 2": SMALL.replace(cap=2)}
     store = tmp_path / "store"

@@ -218,6 +218,7 @@ def test_box_as_mask_j_is_pixel_iou():
 
 
 # ----------------------------------------------------------------------------- real DAVIS masks
+@pytest.mark.slow
 def test_real_davis_masks_match_the_reference(shared_clips):
     from jwnn.clips import load_clip
 

@@ -31,6 +31,7 @@ def same(a, b):
     return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_box_only_and_eval_outputs_equal_the_full_step(name):
     clip = blob_clip(T=8, seed=4)
@@ -47,6 +48,7 @@ def test_box_only_and_eval_outputs_equal_the_full_step(name):
                     assert getattr(a, f) is None, f
 
 
+@pytest.mark.slow
 @settings(max_examples=4, deadline=None)
 @given(st.sets(st.sampled_from(OPTIONAL_OUTPUTS)))
 def test_any_subset_of_outputs_reports_the_full_values(want):
@@ -68,6 +70,7 @@ def test_outputs_are_checked():
         as_outputs(["box", "mental"])
 
 
+@pytest.mark.slow
 def test_summarize_scores_a_track_without_the_centres():
     """A box-only track is scored (AUC, SR, precision); the TE of a centre it did not compute is NaN,
     not an error and not the box centre's."""
@@ -75,10 +78,12 @@ def test_summarize_scores_a_track_without_the_centres():
 
     clip = blob_clip(T=8, seed=4)
     cfg = CONFIGS["default"]
-    full = summarize(track(clip, cfg, progress=False), clip)
+    result = track(clip, cfg, progress=False)  # the outputs of a build for fewer are the same (above)
+    full = summarize(result, clip)
     for want, te, robust in ((BOX_ONLY, False, False), (("mi_centre",), True, False),
                              (("mi_centre_robust",), False, True)):
-        m = summarize(track(clip, cfg, progress=False, outputs=want), clip)
+        kept = result.outputs._replace(**{f: None for f in OPTIONAL_OUTPUTS if f not in want})
+        m = summarize(result._replace(outputs=kept), clip)
         for k in ("auc", "sr", "precision20", "ce"):
             assert m[k] == full[k], (want, k)
         assert (m["te"] == full["te"] and m["te_until_failure"] == full["te_until_failure"]) if te else \

@@ -80,6 +80,7 @@ def test_nano_through_the_harness(shared_clips, tmp_path):
 
 
 # ----------------------------------------------------------------------------- determinism
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["MIL", "KCF", "CSRT", "MOSSE", "MedianFlow", "nano"])
 def test_clip_boxes_do_not_depend_on_what_ran_before(kind, shared_clips):
     """MIL draws its Haar features with libc rand(): reseeded at every init (adapters.seed_opencv)."""

@@ -87,6 +87,7 @@ def test_refine_masks_lazy_source(scene):
         RefinedMasks(masks, clip.frame, [box])
 
 
+@pytest.mark.slow
 def test_cli_track_mask_refine_grabcut_writes_refined_masks_and_their_j_f(tmp_path, capsys):
     import json
 

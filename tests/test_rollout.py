@@ -26,6 +26,7 @@ def same_outputs(a, b):
             assert np.array_equal(x, y), f
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL, TrackerConfig.paper(), TrackerConfig()],
                          ids=["paper-small", "default-small", "paper", "default"])
 def test_rollout_gives_the_host_loops_outputs_bit_for_bit(cfg):
@@ -39,6 +40,7 @@ def test_rollout_gives_the_host_loops_outputs_bit_for_bit(cfg):
     assert auto.outputs.mental is None and auto.outputs.retina is None  # not computed: None, no [T, 0]
 
 
+@pytest.mark.slow
 def test_a_clip_read_from_files_takes_the_rollout_with_the_same_outputs(tmp_path):
     """A lazy clip (frames decoded from files, a chunk ahead on a reader thread) and the same clip in
     memory give the same outputs; chunks of 4 frames (the last one short) as one of 32."""
@@ -69,6 +71,7 @@ def test_clips_of_one_frame_size_share_one_compiled_chunk():
     assert np.array_equal(b.outputs.box, track(long, cfg, progress=False, path="host").boxes)
 
 
+@pytest.mark.slow
 def test_the_compiled_chunk_never_copies_a_frame_out_of_its_buffer():
     """The default's step hands its frame to lax.cond branches (the lost-target search, the segmenter's
     update); a conditional's operand is a buffer, so a loop over ``frames[t]`` copied the whole frame
@@ -89,6 +92,7 @@ def test_the_compiled_chunk_never_copies_a_frame_out_of_its_buffer():
     assert made == [], made
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("T", [3, 6, 13, "davis_dog"])
 def test_the_segmenter_as_a_stream_of_its_own_gives_the_steps_masks_bit_for_bit(T, request):
     """``streams=True``: the box tracker's chunks, the segmenter a chunk behind it on a second
@@ -125,6 +129,7 @@ def test_a_frame_that_cannot_be_read_ends_the_track_before_it(tmp_path):
     assert early.failure["frame"] == 7 and early.outputs.box.shape == (7, 4)
 
 
+@pytest.mark.slow
 def test_rollout_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     """davis_parkour, the paper preset: at frame 19 one region row's coordinate is within float32
     rounding of a pixel edge, and a fused multiply-add in one compilation but not the other used to
@@ -136,6 +141,7 @@ def test_rollout_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     assert np.array_equal(host.boxes, scan.boxes)
 
 
+@pytest.mark.slow
 def test_rollout_reproduces_the_paper_golden_on_the_dough_clip():
     res = track(make_dough_clip(seed=0, n_frames=80), TrackerConfig.paper(), progress=False, keep_images=False)
     assert res.path == "scan" and digest(res.boxes) == GOLDEN["dough"]
@@ -151,6 +157,7 @@ def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
     assert batch[0].path == "scan" and np.isfinite(batch[0].fps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL], ids=["paper", "default"])
 def test_vmapped_batch_equals_each_clip_alone(cfg):
     clips = [blob_clip(T=8, seed=s) for s in range(3)]
@@ -216,6 +223,7 @@ def test_the_rollouts_timing_adds_up_to_its_wall_time():
     assert res.fps == pytest.approx(39 / t.step_seconds)
 
 
+@pytest.mark.slow
 def test_padded_clips_of_other_sizes_batch_on_one_grid_as_alone():
     from jwnn.evaluate.lanes import pad_into
 
@@ -233,6 +241,7 @@ def test_padded_clips_of_other_sizes_batch_on_one_grid_as_alone():
     assert both.timing.clips == 2 and both.timing.stepped == 10
 
 
+@pytest.mark.slow
 def test_batch_in_groups_of_lanes_equals_all_at_once():
     clips = [blob_clip(T=6, seed=s) for s in range(3)]
     frames = np.stack([c.frames for c in clips])
@@ -299,6 +308,7 @@ def test_default_step_vmapped_16_wide_with_every_output_equals_the_clip_alone(sh
         assert all(np.array_equal(np.asarray(p), np.asarray(state.pos)) for p in states.pos), t
 
 
+@pytest.mark.slow
 def test_batched_step_searches_tiles_only_when_a_clip_is_lost_and_equals_vmap():
     lost = occlusion_clip()  # the target hides for 10 frames: the tracker is lost, then searches tiles
     other = Clip("shifted", np.roll(lost.load_all(), 7, axis=2), lost.boxes + np.float32([7, 0, 0, 0]), lost.valid)

@@ -39,6 +39,7 @@ def test_grid_sample_equals_the_reference(case, cells, samples):
     assert np.array_equal(np.asarray(inside), want_in)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(grid_cases(), st.sampled_from([1, 2]), st.integers(0, 2**31 - 1))
 def test_reading_some_cells_reads_the_full_grids_pixels(case, samples, seed):
@@ -131,6 +132,7 @@ def _model(rng, k=K, sparse=0.7):
     return SG.SegModel(jnp.asarray(a / a.sum(), jnp.float32), jnp.asarray(b / b.sum(), jnp.float32))
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.sampled_from([0.3, 0.6]), st.booleans(), st.booleans())
 def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float):
@@ -168,6 +170,7 @@ def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float
     np.testing.assert_allclose(np.asarray(new.rest), want_rest, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_init_is_the_box_against_its_ring():
     frame = np.zeros((40, 40, 3), np.uint8)
     frame[...] = (0, 0, 255)  # blue surroundings
@@ -205,6 +208,7 @@ def dough():
     return make_dough_clip(n_frames=60)
 
 
+@pytest.mark.slow
 def test_the_default_segments_the_dough(dough):
     res = track(dough, progress=False, outputs=("mask",))
     cells = TrackerConfig().mask_cells
@@ -216,6 +220,7 @@ def test_the_default_segments_the_dough(dough):
     assert j.mean() > 0.85 and j.mean() > box_j.mean() + 0.05  # finer than the box itself
 
 
+@pytest.mark.slow
 def test_mask_cells_zero_and_the_paper_give_retina_cell_masks(dough):
     short = dough.subclip(0, 4)
     cells = track(short, TrackerConfig(mask_cells=0), progress=False, outputs=("mask",))
@@ -226,6 +231,7 @@ def test_mask_cells_zero_and_the_paper_give_retina_cell_masks(dough):
     np.testing.assert_array_equal(boxes.boxes, track(short, progress=False, outputs=("mask",)).boxes)
 
 
+@pytest.mark.slow
 def test_a_rectangular_grid_segments_like_the_reference():
     """A wide box's grid (rows != columns) through segment and grid_sample."""
     rng = np.random.default_rng(3)

@@ -59,6 +59,7 @@ def test_gt_boxes_as_masks_are_capped_below_1(clip, tmp_path):
     assert j == pytest.approx(want) and 0.5 < j < 1  # an ellipse-like dough fills ~pi/4 of its box
 
 
+@pytest.mark.slow
 def test_drasiw_mask_on_every_path(clip, tmp_path):
     res = track(clip, SMALL, progress=False)
     want = metrics.summarize_masks(track_mask.result_masks(res, clip), clip.masks, per_frame=True)
@@ -76,6 +77,7 @@ def test_drasiw_mask_on_every_path(clip, tmp_path):
     assert want["j_mean"] > 0.2  # the mask finds the dough (tiny retina, 24 frames)
 
 
+@pytest.mark.slow
 def test_a_box_only_clip_does_not_pay_for_the_mask(clip):
     from jwnn.clips import Clip
 
@@ -104,6 +106,7 @@ def test_mask_shape_mismatch_is_a_clear_error(clip):
         runner.clip_metrics(clip.boxes, clip, masks=wrong)
 
 
+@pytest.mark.slow
 def test_cli_track_writes_masks_and_j_f(tmp_path):
     from jwnn import cli
 

@@ -32,6 +32,7 @@ def test_settings_hold_inside_and_are_put_back_after_an_error():
     assert segment.RING_SAMPLES == before
 
 
+@pytest.mark.slow
 def test_a_variant_moves_the_masks_not_the_boxes():
     clip = make_dough_clip(seed=0, n_frames=24, size=(160, 120), dough_size=40)
     cfg = TrackerConfig(mask_cells=32)
@@ -44,6 +45,7 @@ def test_a_variant_moves_the_masks_not_the_boxes():
     assert np.array_equal(again.outputs.mask, base.outputs.mask)  # the defaults back, rebuilt
 
 
+@pytest.mark.slow
 def test_run_scores_and_times_each_variant():
     dough = make_dough_clip(seed=0, n_frames=24, size=(160, 120), dough_size=40)
     out = ss.run([], ["", "UPDATE_STRIDE=4"], dough, rounds=1, config=TrackerConfig(mask_cells=32))  # dough alone

@@ -22,6 +22,7 @@ def test_follows_a_moving_blob_exactly():
     assert m["ce"] == 0 and m["sr"] == 1 and m["precision20"] == 1
 
 
+@pytest.mark.slow
 def test_step_compiles_once_over_a_clip():
     clip = blob_clip(T=15, seed=3)
     cfg = TrackerConfig.paper(**SMALL, seed=11)
@@ -77,6 +78,7 @@ def test_the_offset_is_rounded_before_it_is_added_in_every_compilation():
     assert want == 81 and int(single) == 81 and np.array_equal(np.asarray(scanned), [81, 81, 81])
 
 
+@pytest.mark.slow
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), s=st.integers(1, 3), py=st.floats(-20, 40), px=st.floats(-20, 50),
        cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
@@ -90,6 +92,7 @@ def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py
     assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
 
 
+@pytest.mark.slow
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), t=st.integers(0, 3), s=st.integers(1, 3), py=st.floats(-20, 40),
        px=st.floats(-20, 50), cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
@@ -106,6 +109,7 @@ def test_frame_of_a_clip_reads_the_pixels_of_that_frame(seed, t, s, py, px, cy, 
     assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 1000), policy=st.sampled_from(["forget", "accumulate", "reset", "frozen"]))
 def test_step_equals_numpy_reference_step(seed, policy):
@@ -194,6 +198,7 @@ def test_bad_first_box_and_frame():
         start(cfg, clip.frame(0).astype(np.float32), (5, 5, 10, 10))
 
 
+@pytest.mark.slow
 def test_batched_step_equals_single_steps():
     """vmap over two clips with one retina grid gives each clip's own result."""
     a, b = blob_clip(T=4, seed=1), blob_clip(T=4, seed=2)

@@ -29,6 +29,7 @@ from jwnn.errors import FrameError
 from jwnn.track import segment
 from jwnn.track.sampling import FrameOf
 from jwnn.track.stepper import fetch
+from jwnn.track import tracker
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
 
 CHUNK = 32  # frames a compiled call steps (the last chunk of a clip stops early)
@@ -51,6 +52,9 @@ def cached(key, make):
 def forget() -> None:
     """Drop every kept executable (:func:`jwnn.track.tracker.clear_built` calls it)."""
     _EXECUTABLES.clear()
+
+
+tracker.ON_CLEAR.append(forget)
 
 
 def compiled() -> tuple:

@@ -79,14 +79,16 @@ def build(config: TrackerConfig, retina: tuple, outputs=None) -> DRASiWTracker:
     return _build(config, tuple(int(v) for v in retina), as_outputs(outputs))
 
 
+ON_CLEAR: list = []  # what else clear_built empties (the rollout registers its compiled chunks)
+
+
 def clear_built() -> None:
     """Forget the trackers :func:`build` made, so the next build traces again (after changing a
     module-level setting read when a step is traced, e.g. ``jwnn.fusion.ENABLED`` or a constant of
     :mod:`jwnn.track.segment`), and the compiled rollout chunks made from them."""
-    from jwnn.track import rollout  # it imports this module
-
     _build.cache_clear()
-    rollout.forget()
+    for forget in ON_CLEAR:
+        forget()
 
 
 @lru_cache(maxsize=32)
