@@ -140,6 +140,7 @@ def test_empty_folder_and_frames_without_truth(tmp_path, capfd):
     assert stdout.rstrip().splitlines()[-1].startswith("  drasiw / frames: NeedsBoxError")
 
 
+@pytest.mark.slow
 def test_ground_truth_rows(otb, tmp_path, capfd):
     gt = otb / "groundtruth_rect.txt"
     rows = gt.read_text().splitlines()

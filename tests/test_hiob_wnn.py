@@ -170,6 +170,7 @@ def test_tiny_wnn_follows_a_textured_target():
     assert mask.shape == (16, 16) and 0 <= mask.min() <= mask.max() <= 1 and roi.shape == (3,)
 
 
+@pytest.mark.slow
 def test_same_seed_same_boxes():
     frames, gt = textured_clip(5, seed=3)
     a = run(HiobWnnTracker("a", seed=5, backbone="vgg16", **TINY_WNN), frames, gt)

@@ -57,6 +57,7 @@ def test_a_clip_read_from_files_takes_the_rollout_with_the_same_outputs(tmp_path
     same_outputs(memory.outputs, small.outputs)
 
 
+@pytest.mark.slow
 def test_clips_of_one_frame_size_share_one_compiled_chunk():
     """The chunk's executable is keyed by tracker, chunk length and frame size: clips of 7 and 40
     frames (two chunks, the second short) run the one program."""
@@ -147,6 +148,7 @@ def test_rollout_reproduces_the_paper_golden_on_the_dough_clip():
     assert res.path == "scan" and digest(res.boxes) == GOLDEN["dough"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL], ids=["paper", "default"])
 def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
     clips = [blob_clip(T=8, seed=s) for s in range(3)]

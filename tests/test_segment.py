@@ -184,6 +184,7 @@ def test_init_is_the_box_against_its_ring():
     assert np.asarray(mask).all()
 
 
+@pytest.mark.slow
 def test_an_empty_mask_learns_the_box_and_nothing_seen_keeps_the_model():
     rng = np.random.default_rng(3)
     model = _model(rng)
