@@ -280,21 +280,21 @@ def roll(trk: DRASiWTracker, state, read: Callable[[int], Chunk], n: int, chunk:
     ``state.seg`` the segmenter's first model; the masks come from the segmenter's own chunks,
     one chunk behind, and the returned state carries its last model. ``progress``: a tqdm-like bar.
     """
-    t0 = timing.now()
     shape = tuple(frame_shape)
     model = None
     if segmenter is not None:
         model, state = state.seg, state._replace(seg=())
-    tex, _ = tracker_chunk(trk, state, chunk, shape)
-    seg = None
-    if segmenter is not None:
-        sex, _ = segmenter_chunk(*segmenter, model, state.frame_hw, chunk, shape)
-        seg = _Segmenter(sex, model, state.frame_hw)
-    compile_s = timing.now() - t0
     parts, counts, waited, failure = [], [], 0.0, None
-    loop0 = timing.now()
     with ThreadPoolExecutor(max_workers=1) as reader:
-        ahead = reader.submit(read, 1) if n > 0 else None
+        ahead = reader.submit(read, 1) if n > 0 else None  # the first chunk is read while the chunks compile
+        t0 = timing.now()
+        tex, _ = tracker_chunk(trk, state, chunk, shape)
+        seg = None
+        if segmenter is not None:
+            sex, _ = segmenter_chunk(*segmenter, model, state.frame_hw, chunk, shape)
+            seg = _Segmenter(sex, model, state.frame_hw)
+        compile_s = timing.now() - t0
+        loop0 = timing.now()
         while ahead is not None:
             w0 = timing.now()
             ch = ahead.result()
