@@ -22,6 +22,7 @@ import os
 import sys
 import warnings
 
+from jwnn import cache
 from jwnn.cli import demo, evaluate, follow, track
 from jwnn.cli.common import Parser
 from jwnn.errors import JwnnError, JwnnWarning
@@ -38,6 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub)
+    for p in sub.choices.values():
+        p.add_argument("--no-compile-cache", action="store_true",
+                       help="do not read or write JAX's persistent compilation cache (default: on, in "
+                            "$JWNN_CACHE_DIR or ~/.cache/jwnn/xla; jwnn.cache)")
     return parser
 
 
@@ -65,6 +70,8 @@ def dispatch(parser: argparse.ArgumentParser, argv=None) -> int:
     prog = f"{parser.prog} {args.command}"
     # ffmpeg's own console messages inside OpenCV ("moov atom not found", ...): our errors name the file
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    if not getattr(args, "no_compile_cache", False) and cache.wanted():
+        cache.enable()
     with warnings.catch_warnings():
         warnings.showwarning = _one_line_warnings(prog)
         try:
