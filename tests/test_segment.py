@@ -254,3 +254,16 @@ def test_mask_cells_errors(bad):
         TrackerConfig(mask_cells=bad)
     with pytest.raises(ValueError, match="mask_posterior"):
         TrackerConfig(mask_posterior=1.5)
+
+
+def test_the_hsv_bin_of_every_colour_key_is_that_of_its_colour_centre():
+    """bins_of_key's HSV table (made by one compiled call) against hsv_bins op by op, every key."""
+    from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
+
+    q = 2**SG.LUT_BITS
+    c = (np.arange(q, dtype=np.float32) + 0.5) * (256.0 / q)
+    rgb = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
+    with jax.disable_jit():
+        want = np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), tuple(SG.BINS)))
+    got = np.asarray(SG.bins_of_key(jnp.arange(q**3, dtype=jnp.int32)))[:, 0]
+    assert np.array_equal(got, want)

@@ -95,7 +95,9 @@ def _hsv_table(bins: tuple, bits: int) -> np.ndarray:
     c = (np.arange(q, dtype=np.float32) + 0.5) * (256.0 / q)
     rgb = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
     with jax.ensure_compile_time_eval():  # a constant, also when first asked for inside a trace
-        return np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), bins), np.int16)
+        # one compiled call (op by op, each of its ~30 ops compiled apart, took 1.8 s a process);
+        # the same table bit for bit (tests/test_segment.py)
+        return np.asarray(jax.jit(lambda x: hsv_bins(rgb_to_hsv(x), bins))(jnp.asarray(rgb)), np.int16)
 
 
 def _levels(region, levels: int, reads: int = 1):
