@@ -52,9 +52,11 @@ def notebook_env():
     env = {"JAX_PLATFORMS": os.environ.get("JAX_PLATFORMS", "cpu")}
     if CLIPS.is_dir():
         env["JWNN_CLIPS"] = str(CLIPS)
-    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        cache = Path(tempfile.gettempdir()) / f"jwnn-notebooks-jax-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):  # the session's folder (conftest.py), else one of their own
+        cache = os.environ.get("JWNN_CACHE_DIR") or Path(tempfile.gettempdir()) / (
+            f"jwnn-notebooks-jax-cache-{os.getuid() if hasattr(os, 'getuid') else 0}")
         env["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+        env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"  # as jwnn.cache
     return env
 
 
