@@ -12,7 +12,7 @@ import numpy as np
 from jwnn import timing
 from jwnn.track.rollout import (CHUNK, Chunk, RolloutRun, batched_chunk, cached, check_frames, join_first, roll,
                                 usable_cores)
-from jwnn.track.stepper import fetch
+from jwnn.track.stepper import fetch, stack_outputs
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build
 
 
@@ -66,10 +66,6 @@ def rollout_batch(config, frames, boxes, outputs=None, grid=None, frame_hw=None,
     return run._replace(timing=run.timing._replace(compile_seconds=run.timing.compile_seconds + build_s))
 
 
-def _stack(per_clip: list) -> StepOutput:
-    return StepOutput(*[None if f[0] is None else np.stack(f) for f in zip(*per_clip)])
-
-
 def _concurrent(trk, frames, boxes, hw, threads: int, chunk: int) -> RolloutRun:
     B, T = frames.shape[:2]
     t0 = timing.now()
@@ -90,7 +86,7 @@ def _concurrent(trk, frames, boxes, hw, threads: int, chunk: int) -> RolloutRun:
     step_s = timing.now() - t0
     per_clip = [join_first(first, r.outputs) for first, r in zip(firsts, runs)]
     last = jax.tree.map(lambda *xs: jnp.stack(xs), *[r.state for r in runs])
-    return RolloutRun(_stack(per_clip), last, timing.Timing(T, step_s, compile_s, decode_s, "scan", B),
+    return RolloutRun(stack_outputs(per_clip), last, timing.Timing(T, step_s, compile_s, decode_s, "scan", B),
                       trk.retina, None)
 
 
@@ -118,7 +114,7 @@ def _in_lanes(trk, frames, boxes, hw, L: int, chunk: int) -> RolloutRun:
                                decode_seconds=total.decode_seconds + decode_s, clips=total.clips + real)
         per_clip += [join_first(jax.tree.map(lambda x: x[k], first),
                                 None if outs is None else jax.tree.map(lambda x: x[k], outs)) for k in range(real)]
-    return RolloutRun(_stack(per_clip), states, total, trk.retina, None)
+    return RolloutRun(stack_outputs(per_clip), states, total, trk.retina, None)
 
 
 def _lanes_chunks(exe, states, frames, chunk: int):
