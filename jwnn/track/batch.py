@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jwnn import timing
-from jwnn.track.rollout import (CHUNK, Chunk, RolloutRun, batched_chunk, cached, check_frames, join_first, roll,
-                                usable_cores)
+from jwnn.track.rollout import (CHUNK, RolloutRun, batched_chunk, cached, check_frames, join_first, read_chunk, roll,
+                                source_of, usable_cores)
 from jwnn.track.stepper import fetch, stack_outputs
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build
 
@@ -29,15 +29,8 @@ def tracker_for(config, boxes, grid, outputs) -> DRASiWTracker:
 
 def device_chunks(frames: np.ndarray, chunk: int) -> dict:
     """``{start: Chunk}`` of frames ``1 .. T-1`` of one clip ``[T, H, W, 3]``, on the device."""
-    T = frames.shape[0]
-    out = {}
-    for a in range(1, T, chunk):
-        part = frames[a:a + chunk]
-        count = part.shape[0]
-        if count < chunk:
-            part = np.concatenate([part, np.zeros((chunk - count, *frames.shape[1:]), np.uint8)])
-        out[a] = Chunk(jax.device_put(part), a, count, 0.0, None)
-    return out
+    source = source_of(frames)
+    return {a: read_chunk(source, a, chunk) for a in range(1, source.length, chunk)}
 
 
 def rollout_batch(config, frames, boxes, outputs=None, grid=None, frame_hw=None, lanes: int | None = None,
