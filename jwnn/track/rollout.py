@@ -97,7 +97,11 @@ def check_frames(frames, ndim: int) -> np.ndarray:
 def ranged(body, n, t0, length: int, carry, out_shape):
     """``body(carry, t) -> (carry, out)`` for ``t = t0 .. min(t0 + length, n) - 1`` (a loop of a
     traced length), the outs stacked in ``[length, ...]`` buffers of ``out_shape`` (rows past ``n``
-    stay zero), so every chunk is one compiled shape. Returns ``(carry, outs)``."""
+    stay zero), so every chunk is one compiled shape. Returns ``(carry, outs)``.
+
+    The loop index is a strong int32, the type the callers' ``jax.eval_shape`` of the body saw, so a
+    jitted step inside ``body`` is traced once (a weak-typed index would trace it a second time)."""
+    t0 = jnp.asarray(t0, jnp.int32)
     bufs = jax.tree.map(lambda a: jnp.zeros((length, *a.shape), a.dtype), out_shape)
 
     def one(t, cb):

@@ -98,7 +98,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
     plan = make_plan(config, retina, outputs)
     return DRASiWTracker(config, plan.retina, jax.jit(partial(stages.init, plan)), jax.jit(partial(stages.step, plan)),
                          jax.jit(partial(stages.output, plan)), plan.filt.jittable, outputs,
-                         partial(stages.batch_step, plan), plan.seg_cells)
+                         jax.jit(partial(stages.batch_step, plan)), plan.seg_cells)
 
 
 def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
