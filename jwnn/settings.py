@@ -5,8 +5,9 @@ Items
 -----
 A setting is one command-line word, one of:
 
-- ``key=value``: ``key`` is a :class:`~jwnn.track.TrackerConfig` field (``n``, ``radius``,
-  ``filter``, ``scales``, ...), ``filter_params.NAME`` (one setting of the filter, e.g.
+- ``key=value``: ``key`` is a flat :class:`~jwnn.track.TrackerConfig` setting (``n``, ``radius``,
+  ``filter``, ``scales``, ``mask_ring``, ...: :data:`jwnn.track.flat.FLAT`, each a field of one of
+  the config's parts), ``filter_params.NAME`` (one setting of the filter, e.g.
   ``filter_params.alpha=0.4``) or ``filter_params`` with a JSON object (all of the filter's
   settings, ``filter_params={}``: its defaults);
 - a JSON object, ``{"n": 6, "filter_params": {"alpha": 0.4}}`` (the keys as above; e.g.
@@ -42,7 +43,6 @@ Every problem is a :class:`~jwnn.errors.SettingsError` naming the option, the it
 """
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import itertools
 import json
@@ -52,16 +52,16 @@ from typing import Iterable, Mapping
 
 from jwnn.encode import ALIASES, FILTERS
 from jwnn.errors import SettingsError
-from jwnn.track.config import TrackerConfig
+from jwnn.track.config import KINDS as _CONFIG_KINDS, TrackerConfig
 
 __all__ = ["FIELDS", "known", "parse", "apply", "config", "parse_grid", "expand", "sweep", "tag",
            "read_value", "coerce", "format_value", "format_settings"]
 
 FP = "filter_params"
-#: Each TrackerConfig field's kind (its annotation): ``int``, ``float``, ``bool``, ``str`` or ``tuple``.
-FIELDS: dict[str, str] = {f.name: f.type if isinstance(f.type, str) else f.type.__name__
-                          for f in dataclasses.fields(TrackerConfig)}
-KINDS = ("int", "float", "bool", "str", "tuple")
+#: Each flat TrackerConfig setting's kind (:data:`jwnn.track.config.KINDS`): ``int``, ``float``,
+#: ``bool``, ``str``, ``tuple`` (numbers) or ``ints`` (a tuple of whole numbers).
+FIELDS: dict[str, str] = dict(_CONFIG_KINDS)
+KINDS = ("int", "float", "bool", "str", "tuple", "ints")
 _INT = re.compile(r"[+-]?\d+")
 _SPECIAL = set(',[]{}"=') | {" ", "\t", "\n"}
 
@@ -207,6 +207,11 @@ def coerce(key: str, value, what: str | None = None):
         if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in items):
             raise bad("numbers, e.g. [0.95,1,1.05]")
         return tuple(float(x) for x in items)
+    if kind == "ints":  # mask_bins: whole numbers
+        items = tuple(value) if isinstance(value, (list, tuple)) else (value,)
+        if not all(isinstance(x, int) and not isinstance(x, bool) for x in items):
+            raise bad("whole numbers, e.g. [32,8,8]")
+        return tuple(int(x) for x in items)
     raise AssertionError(f"TrackerConfig.{key} has an unknown kind {kind!r}")
 
 
@@ -262,7 +267,8 @@ def parse(items: Iterable, option: str = "--set") -> dict:
     out = {}
     for key, values, text in _entries(items, option):
         if len(values) != 1:
-            hint = (f"; a tuple is written in brackets: {key}=[{text}]" if FIELDS.get(key) == "tuple" else "")
+            hint = (f"; a tuple is written in brackets: {key}=[{text}]" if FIELDS.get(key) in ("tuple", "ints")
+                    else "")
             raise SettingsError(f"{option} {key}={text}: one value per setting; several values are a "
                                 f"sweep (jwnn eval --sweep {key}={text}){hint}")
         out[key] = values[0]
@@ -282,13 +288,13 @@ def apply(base: TrackerConfig, changes: Mapping, option: str = "--set") -> Track
     under the filter rule of the module doc; a SettingsError names what is wrong."""
     changes = {k: coerce(k, v, f"{option} {k}") for k, v in changes.items()}
     plain = {k: v for k, v in changes.items() if k != FP and not k.startswith(FP + ".")}
-    flt = plain.get("filter", base.filter)
+    flt = plain.get("filter", base.encoder.name)
     if FP in changes:
         fp = dict(changes[FP])
-    elif flt != base.filter:
+    elif flt != base.encoder.name:
         fp = {}  # the base's filter settings belong to the base's filter
     else:
-        fp = dict(base.filter_params)
+        fp = dict(base.encoder.params)
     fp.update({k.split(".", 1)[1]: v for k, v in changes.items() if k.startswith(FP + ".")})
     allowed = _filter_settings(flt)
     if allowed is not None:
@@ -376,10 +382,10 @@ def format_settings(cfg: TrackerConfig, base: TrackerConfig | None = None) -> li
     """The ``key=value`` items that turn ``base`` (default ``TrackerConfig()``) into ``cfg``: the
     inverse of :func:`config`."""
     base = TrackerConfig() if base is None else base
-    items = [f"{f}={format_value(getattr(cfg, f))}" for f in FIELDS
-             if f != FP and getattr(cfg, f) != getattr(base, f)]
-    fp = dict(cfg.filter_params)
-    inherited = {} if cfg.filter != base.filter else dict(base.filter_params)
+    mine, theirs = cfg.flat(), base.flat()
+    items = [f"{f}={format_value(mine[f])}" for f in FIELDS if f != FP and mine[f] != theirs[f]]
+    fp = dict(cfg.encoder.params)
+    inherited = {} if cfg.encoder.name != base.encoder.name else dict(base.encoder.params)
     if any(k not in fp for k in inherited):
         items.append(f"{FP}={{}}")
         inherited = {}

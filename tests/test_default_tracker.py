@@ -7,7 +7,7 @@ import pytest
 
 from jwnn import metrics
 from jwnn.clips import load_clip, make_dough_clip
-from jwnn.track import TrackerConfig, start, track
+from jwnn.track import TrackerConfig, TwoClass, start, track
 from helpers import GOLDEN, digest, grow_clip, occlusion_clip
 
 
@@ -27,9 +27,10 @@ def test_paper_preset_reproduces_the_papers_tracker_on_a_real_clip(shared_clips)
 def test_presets_are_what_they_say():
     paper, default = TrackerConfig.paper(), TrackerConfig()
     assert paper.preset == "paper" and default.preset == "default"
-    assert (paper.memory, paper.filter, paper.n, paper.radius, paper.max_cells, paper.scales) == \
-        ("single", "gregor", 8, 10, 70, (1.0,))
-    assert default.memory == "two_class" and default.filter == "multi" and len(default.scales) > 1
+    assert (paper.memory.KIND, paper.encoder.name, paper.retina.n, paper.search.radius, paper.retina.max_cells,
+            paper.search.scales, paper.recovery) == ("single", "gregor", 8, 10, 70, (1.0,), None)
+    assert isinstance(default.memory, TwoClass) and default.encoder.name == "multi" and len(default.search.scales) > 1
+    assert (paper.filter, paper.n, paper.recover, default.flat()["memory"]) == ("gregor", 8, False, "two_class")  # flat
     assert TrackerConfig.from_dict(default.to_dict()) == default
     assert TrackerConfig.from_dict(paper.to_dict()) == paper
     assert TrackerConfig.paper(n=6).preset is None

@@ -1,6 +1,5 @@
 """The settings grammar (jwnn.settings) of --set and --sweep: hand-made cases, errors that name the
 bad key or value, and round trips (a config's settings written then read give the config back)."""
-import dataclasses
 import json
 
 import pytest
@@ -9,13 +8,14 @@ from hypothesis import HealthCheck, assume, given, settings as hsettings, strate
 from jwnn import settings as S
 from jwnn.errors import SettingsError
 from jwnn.track import TrackerConfig
+from jwnn.track.flat import FLAT
 
 DEFAULT, PAPER = TrackerConfig(), TrackerConfig.paper()
 
 
 # ----------------------------------------------------------------------------- hand-made cases
 def test_every_tracker_setting_has_a_text_form():
-    assert list(S.FIELDS) == [f.name for f in dataclasses.fields(TrackerConfig)]
+    assert list(S.FIELDS) == list(FLAT)  # every flat name of the config's parts
     assert set(S.FIELDS.values()) <= set(S.KINDS), S.FIELDS  # a new kind of setting needs a rule here
 
 

@@ -23,5 +23,5 @@ def run(args) -> int:
     clip = dough_clip(args)
     config = tracker_config(args)
     print(f"jwnn demo: built-in dough clip (seed {args.seed}, {len(clip)} frames, "
-          f"{clip.frame_shape[1]}x{clip.frame_shape[0]}), filter {config.filter}")
+          f"{clip.frame_shape[1]}x{clip.frame_shape[0]}), filter {config.encoder.name}")
     return track_and_write(clip, config, args, Path(args.out))

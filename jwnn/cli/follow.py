@@ -98,7 +98,8 @@ def run(args) -> int:
     paths = write_follow_outputs(clip, result, out)
     print(f"followed {clip.name}: {len(result.boxes)} frames, "
           f"camera {result.camera_size[0]}x{result.camera_size[1]} px, "
-          f"eps {result.eps:g}, filter {config.filter}, policy {config.policy}")
+          f"eps {result.eps:g}, filter {config.encoder.name}, "
+          f"{'policy ' + config.memory.policy if config.memory.KIND == 'single' else 'two-class memory'}")
     print(format_follow(result))
     for name, path in paths.items():
         print(f"  {name:8s} {path}")

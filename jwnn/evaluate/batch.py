@@ -127,7 +127,7 @@ def group_hash(group: Group) -> str:
     """The runner's :func:`~jwnn.evaluate.runner.settings_hash` of a group's results."""
     from jwnn.evaluate.runner import settings_hash
 
-    return settings_hash(group.name, group.config, group.config.seed, group.grid)
+    return settings_hash(group.name, group.config, group.config.retina.seed, group.grid)
 
 
 def record_for(group: Group, clip: Clip, r: BatchClipResult) -> tuple[np.ndarray, dict]:

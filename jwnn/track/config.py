@@ -2,208 +2,193 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
-from jwnn.encode import make_filter
-from jwnn.mapping import COMPLETIONS, check_tuple_size
+from jwnn.track.flat import FLAT, FLAT_NAME, NEW
+from jwnn.track.parts import (CENTRES, MEMORIES, POLICIES, VOTES, Encoder, Mask, Memory, Recovery, Retina, Search,
+                              Single, TwoClass)
 
-POLICIES = ("forget", "reset", "accumulate", "frozen")
-CENTRES = ("plain", "robust")
-MEMORIES = ("single", "two_class")
-VOTES = ("ratio", "hit")
+__all__ = ["TrackerConfig", "Retina", "Encoder", "Memory", "TwoClass", "Single", "Search", "Recovery", "Mask",
+           "FLAT", "KINDS", "PARTS", "PAPER", "PRESETS", "POLICIES", "CENTRES", "MEMORIES", "VOTES"]
+
+PARTS = {"retina": Retina, "encoder": Encoder, "memory": Memory, "search": Search, "recovery": Recovery,
+         "mask": Mask}
+_DEFAULT_PART = {"retina": Retina(), "encoder": Encoder(), "search": Search(), "recovery": Recovery(), "mask": Mask(),
+                 TwoClass.KIND: TwoClass(), Single.KIND: Single()}
+_FIELDS = {kind: {f.name for f in dataclasses.fields(cls)} for kind, cls in {**PARTS, **MEMORIES}.items()}
+# each part of _DEFAULT_PART -> the flat names of its fields (learn_threshold is both memories')
+_NAMES = {owner: [n for n, (p, f) in FLAT.items() if p == ("memory" if owner in MEMORIES else owner)
+                  and f in _FIELDS[owner]] for owner in _DEFAULT_PART}
 
 
-@dataclass(frozen=True)
+def _owner(flat: str) -> str:
+    """The key of :data:`_DEFAULT_PART` whose part holds the flat setting ``flat``."""
+    part, fld = FLAT[flat]
+    if part != "memory":
+        return part
+    return TwoClass.KIND if fld in _FIELDS[TwoClass.KIND] else Single.KIND
+
+
+def _default(flat: str):
+    part, fld = FLAT[flat]
+    if fld is None:
+        return TwoClass.KIND if flat == "memory" else True
+    return getattr(_DEFAULT_PART[_owner(flat)], fld)
+
+
+DEFAULTS = {flat: _default(flat) for flat in FLAT}  # the flat settings of TrackerConfig()
+
+
+def _kind(flat: str) -> str:
+    """A flat setting's kind for the settings grammar: int, float, bool, str, tuple (numbers) or ints."""
+    if flat == "mask_bins":
+        return "ints"
+    part, fld = FLAT[flat]
+    if fld is None:
+        return "str" if flat == "memory" else "bool"
+    cls = MEMORIES[_owner(flat)] if part == "memory" else PARTS[part]
+    return next(f.type for f in dataclasses.fields(cls) if f.name == fld)
+
+
+#: Each flat setting's kind (jwnn.settings reads values by it).
+KINDS: dict[str, str] = {flat: _kind(flat) for flat in FLAT}
+
+
+def _same(a, b) -> bool:
+    """Equal and of one type (1 and 1.0 are written apart in JSON, so they hash apart)."""
+    return type(a) is type(b) and a == b
+
+
+def _expand(flat: dict, settings: dict) -> dict:
+    """``flat`` (every flat setting) with ``settings`` applied: the parts given as objects first (a
+    part's fields, ``recovery=None``: recovery off), then ``dormant``, then the flat names."""
+    flat = dict(flat)
+    for part in PARTS:
+        obj = settings.get(part)
+        if part not in settings or (part == "memory" and isinstance(obj, str)):
+            continue
+        if part == "recovery":
+            flat["recover"] = obj is not None
+            obj = obj or Recovery()
+        elif part == "memory":
+            if not isinstance(obj, (TwoClass, Single)):
+                raise TypeError(f"TrackerConfig.memory must be a TwoClass, a Single or a kind "
+                                f"{tuple(MEMORIES)}; got {obj!r}")
+            flat["memory"] = obj.KIND
+        if not isinstance(obj, PARTS[part]):
+            raise TypeError(f"TrackerConfig.{part} must be a {PARTS[part].__name__}; got {obj!r}")
+        flat.update({FLAT_NAME[part, f.name]: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    flat.update(dict(settings.get("dormant", ())))
+    for key, value in settings.items():
+        if key in PARTS and not (key == "memory" and isinstance(value, str)) or key == "dormant":
+            continue
+        if key not in FLAT:
+            raise TypeError(f"TrackerConfig got an unknown setting {key!r}; the flat settings: {', '.join(FLAT)}; "
+                            f"the parts: {', '.join(PARTS)}")
+        flat[key] = value
+    return flat
+
+
+def _made(flat: dict) -> dict:
+    """The parts of the flat settings ``flat``, and ``dormant``: the settings of a part that is off
+    or of the other memory (checked by that part, read by nothing) that differ from its defaults,
+    kept so that the flat dict and ``replace`` give them back as before the parts existed."""
+    if flat["memory"] not in MEMORIES:
+        raise ValueError(f"memory must be one of {tuple(MEMORIES)}; got {flat['memory']!r}")
+    if not isinstance(flat["recover"], bool):
+        raise TypeError(f"TrackerConfig.recover must be True or False; got {flat['recover']!r}")
+    on = {"retina", "encoder", "search", "mask", flat["memory"]} | ({"recovery"} if flat["recover"] else set())
+    made, dormant = {"recovery": None}, []
+    for owner, default in _DEFAULT_PART.items():
+        obj = type(default)(**{FLAT[n][1]: flat[n] for n in _NAMES[owner]})
+        if owner in on:
+            made["memory" if owner in MEMORIES else owner] = obj
+        else:
+            dormant += [(n, flat[n]) for n in _NAMES[owner]  # learn_threshold: the memory that is on has it
+                        if n != "learn_threshold" and not _same(flat[n], DEFAULTS[n])]
+    made["dormant"] = tuple(sorted(dormant, key=lambda item: _ORDER[item[0]]))
+    return made
+
+
+_ORDER = {name: i for i, name in enumerate(FLAT)}
+
+
+@dataclass(frozen=True, init=False)
 class TrackerConfig:
-    """Settings of the DRASiW tracker.
+    """Settings of the DRASiW tracker: a few frozen parts (:mod:`jwnn.track.parts`), each checking its
+    own fields.
 
-    ``TrackerConfig()`` is the default tracker, chosen by measurement on real clips (README,
+    ``TrackerConfig()`` is the default tracker, chosen by measurement on real clips (docs/settings.md,
     experiments/ablation.py); ``TrackerConfig.paper()`` is the pizza-making papers' tracker exactly
-    (one DRASiW memory, Gregor filter, n = 8, R = 10, a fixed box). Every setting below the
-    papers' ones is a lever of the default that can be switched off (its "off" value in brackets).
+    (one DRASiW memory, Gregor filter, n = 8, R = 10, a fixed box). Every setting beyond the papers'
+    is a lever of the default that can be switched off: a number at its "off" value (velocity 0,
+    coarse 0, box_fit 0, ...) or a part that is None (recovery).
 
-    n: tuple size (address bits per RAM).
-    radius: window radius R; the prediction window has (2R+1)^2 = 441 positions at R = 10.
-    stride: window step in retina cells.
-    max_cells: the retina is the initial box, downsampled so that its longer side has at most this
-        many cells (70 keeps the paper's 70 x 70 retina for boxes up to 70 px).
-    cap: counter saturation; with the ``forget`` policy it is also how many frames a pattern
-        survives once it stops being seen.
-    init_repeats: training passes on the first frame (memory of the initial shape), capped at cap.
-    threshold: response threshold b (a RAM answers when its addressed counter is > b).
-    filter: binarisation filter name (see ``jwnn.encode.FILTERS``); ``filter_params`` its settings
-        as a tuple of (name, value) pairs (hashable), e.g. ``(("alpha", 0.5),)``.
-    policy: ``forget`` (DRASiW +1 / -1), ``reset`` (clear and retrain on the best window),
-        ``accumulate`` (+1 only, capped), ``frozen`` (train on the first frame only).
-    centre: ``plain`` centre of mass of the MI or ``robust`` (Tukey biweight) for the MI centre.
-    ties: how equal best responses are resolved: ``first`` in row-major order (DESIGN.md) or the
-        ``centre``-most (a flat response map then does not move the box).
-    samples: sub-samples per cell side when resampling the frame to cells: each cell is the mean
-        of ``samples x samples`` pixel reads (1: the pixel at the cell centre). The default 2
-        also smooths sub-pixel box positions; on the dough clip it halves TE against 1.
-    counter_dtype: ``uint8`` (default; the cap must be <= 255), ``uint16`` or ``int32``.
-    seed: seed of the n-tuple mapping.
+    The parts (each documents its fields):
 
-    Levers beyond the papers:
+    - ``retina``: :class:`~jwnn.track.parts.Retina` (max_cells, samples, n, seed, completion, centre);
+    - ``encoder``: :class:`~jwnn.track.parts.Encoder`, the binarisation filter (name, params);
+    - ``memory``: :class:`~jwnn.track.parts.TwoClass` (an object and a surroundings memory: rate,
+      surround_rate, surround, distractors, vote, eps, score_clip) or
+      :class:`~jwnn.track.parts.Single` (the papers' DRASiW memory: policy, cap, init_repeats,
+      threshold, counter_dtype), both with learn_threshold;
+    - ``search``: :class:`~jwnn.track.parts.Search` (radius, stride, ties, the scale, aspect and
+      coarse probes, velocity, subcell, box_fit and the box fit's fit_step, fit_floor, fit_pad,
+      fit_contrast);
+    - ``recovery``: :class:`~jwnn.track.parts.Recovery` (lost_threshold, reacquire, scan_tiles,
+      scan_stride), or None: a lost target is not looked for;
+    - ``mask``: :class:`~jwnn.track.parts.Mask` (the object mask, the segmenter's colour model, box_refit).
 
-    memory: ``two_class`` (an object and a surroundings memory, :mod:`jwnn.track.memory`) or
-        [``single``] (the papers' one DRASiW memory, trained by ``policy``).
-    rate, surround_rate: learning (and forgetting) rates of the object and surroundings memories.
-    surround: distance of the ring of surroundings windows, as a fraction of R; distractors: how
-        many of the strongest peaks away from the best window also train the surroundings [0].
-    vote: ``ratio`` (per-RAM log ratio of the two memories: only what belongs to the target
-        votes, counted by value) or [``hit``] (seen / not seen in each memory).
-    eps, score_clip: the log ratio's prior count and bound.
-    scales: box size factors probed every frame [``(1.0,)``]; aspect: also probe the aspect
-        ratio changes ``(1 + a, 1 / (1 + a))`` [0]; scale_penalty: score factor of any probe other
-        than the plain one; scale_rate: how far the box size follows the chosen probe per frame.
-    velocity: weight of the last displacement in the constant-velocity prior that centres the
-        search [0: no prior]; coarse: stride of one more, wider probe [0: none], taken when it
-        beats the fine search by ``coarse_margin``.
-    recover: scan the frame for a lost target [False]: lost when the best score falls below
-        ``lost_threshold`` of the reference, re-acquired when a window of the scan reaches
-        ``reacquire`` of it; ``scan_tiles`` search regions a frame at window stride ``scan_stride``.
-    mask_threshold: the object mask (``StepOutput.mask``, :mod:`jwnn.track.mask`) holds the cells
-        whose RAMs' mean vote is above it (two-class memory), or, for the single memory, where
-        the retina is on and the normalised mental image is above it; then a 3x3 majority.
-    mask_source: two-class memory with the colour-likelihood code: the mask is the ``support``
-        above ``mask_threshold``, the cells whose ``colour`` posterior is above 0.5 (the default: J 0.403
-        against 0.366 for the support on four DAVIS clips, experiments/segmentation.py), or ``both``.
-    mask_cells: the object mask is made by the pixel-colour segmenter (:mod:`jwnn.track.segment`) on
-        a grid of this many cells a side over the box, from a fine HSV colour model of the object
-        against its surroundings that learns from its own masks [0: the mask is in retina cells, by
-        ``mask_source`` / ``mask_threshold`` above]. mask_posterior: the segmenter's mask holds the
-        cells whose colour posterior is above it.
-    box_refit: the reported box moves this share of the way from the tracking window to the
-        bounding box of the object mask [0: the window itself]; the tracking window is not changed.
-    box_fit: the box size (per axis, so the aspect can change) moves this share of the way to the
-        extent of the object-coloured cells (colour posterior > 0.5) around the chosen window, from
-        their moments (:func:`jwnn.track.tracker.colour_extent`), at most a factor 1.1 a frame
-        [0: the size follows the scale probes alone]. Off for a filter without the ``likelihood`` code.
-    subcell: refine the best window to a fraction of a step (a parabola through the peak) [False].
-    learn_threshold: the memory learns only while the best score is at least this share of its
-        running reference [0: always].
+    Flat names: every field also has a flat name (:data:`~jwnn.track.flat.FLAT`: ``n``, ``radius``,
+    ``filter``, ``filter_params``, ``memory="two_class"`` / ``"single"``, ``recover=True`` /
+    ``False``, ``mask_cells``, ``mask_ring``, ...), the settings of the flat config this one
+    replaced. ``TrackerConfig(**flat)``, :meth:`replace`, :meth:`paper` and the settings grammar
+    (``--set n=6``) take them, mixed with parts given as objects (the flat names apply after the
+    parts); :meth:`flat` / :meth:`to_dict` give them; ``config.n`` reads one (except ``memory``,
+    which is the part: its kind is ``config.memory.KIND``).
+
+    ``dormant`` holds the settings given for a part that is off (recovery with ``recover=False``) or
+    for the other memory, where they differ from their defaults: read by nothing, kept so that the
+    flat dict (and so the settings hash of a stored result) and a ``replace`` that switches the part
+    back give them as before.
     """
 
-    n: int = 6
-    radius: int = 8
-    stride: int = 1
-    max_cells: int = 16
-    cap: int = 8
-    init_repeats: int = 8
-    threshold: int = 0
-    filter: str = "multi"
-    filter_params: tuple = ()
-    policy: str = "forget"
-    centre: str = "plain"
-    ties: str = "first"
-    samples: int = 2
-    seed: int = 0
-    completion: str = "wrap"
-    counter_dtype: str = "uint8"
-    memory: str = "two_class"
-    rate: float = 0.05
-    surround_rate: float = 0.1
-    surround: float = 1.0
-    distractors: int = 4
-    vote: str = "ratio"
-    eps: float = 0.01
-    score_clip: float = 4.0
-    scales: tuple = (0.95, 1.0, 1.05)
-    aspect: float = 0.0
-    scale_penalty: float = 0.97
-    scale_rate: float = 1.0
-    velocity: float = 0.0
-    coarse: int = 0
-    coarse_margin: float = 1.1
-    learn_threshold: float = 0.0
-    subcell: bool = True
-    mask_threshold: float = 0.0
-    mask_source: str = "colour"
-    mask_cells: int = 128
-    mask_posterior: float = 0.8
-    box_refit: float = 0.0
-    box_fit: float = 0.3
-    recover: bool = True
-    lost_threshold: float = 0.3
-    reacquire: float = 0.6
-    scan_tiles: int = 4
-    scan_stride: int = 2
+    retina: Retina
+    encoder: Encoder
+    memory: TwoClass | Single
+    search: Search
+    recovery: Recovery | None
+    mask: Mask
+    dormant: tuple = ()
 
-    def __post_init__(self):
-        check_tuple_size(self.n)
-        for name in ("radius", "stride", "max_cells", "cap", "init_repeats", "samples"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool):
-                raise TypeError(f"TrackerConfig.{name} must be an int; got {v!r}")
-        if self.radius < 0:
-            raise ValueError(f"TrackerConfig.radius must be >= 0; got {self.radius}")
-        for name in ("stride", "max_cells", "cap", "init_repeats", "samples"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrackerConfig.{name} must be >= 1; got {getattr(self, name)}")
-        if self.policy not in POLICIES:
-            raise ValueError(f"policy must be one of {POLICIES}; got {self.policy!r}")
-        if self.centre not in CENTRES:
-            raise ValueError(f"centre must be one of {CENTRES}; got {self.centre!r}")
-        if self.ties not in ("first", "centre"):
-            raise ValueError(f"ties must be 'first' or 'centre'; got {self.ties!r}")
-        if self.completion not in COMPLETIONS:
-            raise ValueError(f"completion must be one of {COMPLETIONS}; got {self.completion!r}")
-        if self.counter_dtype not in ("uint8", "uint16", "int32"):
-            raise ValueError(f"counter_dtype must be uint8, uint16 or int32; got {self.counter_dtype!r}")
-        limit = {"uint8": 255, "uint16": 65535, "int32": 2**31 - 1}[self.counter_dtype]
-        if self.cap > limit:
-            raise ValueError(f"cap {self.cap} does not fit counter_dtype {self.counter_dtype} (max {limit})")
-        if self.memory not in MEMORIES:
-            raise ValueError(f"memory must be one of {MEMORIES}; got {self.memory!r}")
-        if self.mask_source not in ("support", "colour", "both"):
-            raise ValueError(f"mask_source must be support, colour or both; got {self.mask_source!r}")
-        if self.vote not in VOTES:
-            raise ValueError(f"vote must be one of {VOTES}; got {self.vote!r}")
-        for name in ("subcell", "recover"):
-            if not isinstance(getattr(self, name), bool):
-                raise TypeError(f"TrackerConfig.{name} must be True or False; got {getattr(self, name)!r}")
-        if not isinstance(self.mask_cells, int) or isinstance(self.mask_cells, bool) or not 0 <= self.mask_cells <= 512:
-            raise ValueError(f"TrackerConfig.mask_cells must be an int in 0..512 (0: the retina cells); got {self.mask_cells!r}")
-        for name in ("scan_tiles", "scan_stride"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"TrackerConfig.{name} must be an int >= 1; got {v!r}")
-        for name in ("distractors", "coarse"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                raise ValueError(f"TrackerConfig.{name} must be an int >= 0; got {v!r}")
-        if self.coarse == 1:
-            raise ValueError("TrackerConfig.coarse is a window stride >= 2 (0 turns the coarse probe off)")
-        for name, lo, hi in (("rate", 0.0, 1.0), ("surround_rate", 0.0, 1.0), ("scale_rate", 0.0, 1.0),
-                             ("velocity", 0.0, 1.0), ("scale_penalty", 0.0, 1.0), ("learn_threshold", 0.0, 1.0),
-                             ("lost_threshold", 0.0, 1.0), ("reacquire", 0.0, 2.0),
-                             ("box_refit", 0.0, 1.0), ("box_fit", 0.0, 1.0), ("mask_posterior", 0.0, 1.0), ("mask_threshold", -10.0, 10.0)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi):
-                raise ValueError(f"TrackerConfig.{name} must be a number in [{lo}, {hi}]; got {v!r}")
-        for name in ("surround", "eps", "score_clip", "coarse_margin"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (math.isfinite(v) and v > 0):
-                raise ValueError(f"TrackerConfig.{name} must be a number > 0; got {v!r}")
-        if not isinstance(self.aspect, (int, float)) or not (0.0 <= self.aspect < 1.0):
-            raise ValueError(f"TrackerConfig.aspect must be in [0, 1); got {self.aspect!r}")
-        scales = (self.scales,) if isinstance(self.scales, (int, float)) else tuple(self.scales)
-        if not scales or any(not isinstance(f, (int, float)) or isinstance(f, bool) or not (0.5 <= f <= 2.0) for f in scales):
-            raise ValueError(f"TrackerConfig.scales must be size factors in [0.5, 2]; got {self.scales!r}")
-        if len(set(float(f) for f in scales)) != len(scales):
-            raise ValueError(f"TrackerConfig.scales lists a factor twice: {self.scales!r}")
-        object.__setattr__(self, "scales", tuple(float(f) for f in scales))
-        if isinstance(self.filter_params, dict):
-            object.__setattr__(self, "filter_params", tuple(sorted(self.filter_params.items())))
-        make_filter(self.filter, **dict(self.filter_params))  # validates name and parameters
+    def __init__(self, **settings):
+        self._set(_expand(DEFAULTS, settings))
+
+    def _set(self, flat: dict):
+        for name, value in _made(flat).items():
+            object.__setattr__(self, name, value)
+
+    def __getattr__(self, name: str):
+        """A flat setting read by its flat name (:data:`FLAT`)."""
+        if name not in FLAT:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return self._value(name)
+
+    def _value(self, flat: str):
+        part, fld = FLAT[flat]
+        if fld is None:
+            return self.memory.KIND if flat == "memory" else self.recovery is not None
+        obj = getattr(self, part)
+        if obj is not None and fld in _FIELDS[obj.KIND if part == "memory" else part]:
+            return getattr(obj, fld)
+        return dict(self.dormant).get(flat, DEFAULTS[flat])
 
     @classmethod
     def paper(cls, **changes) -> "TrackerConfig":
         """The pizza-making papers' tracker, exactly: one DRASiW memory, Gregor filter, n = 8,
-        R = 10, a 70-cell retina, forgetting with cap 8, a fixed box (``changes`` override)."""
-        return cls(**{**PAPER, **changes})
+        R = 10, a 70-cell retina, forgetting with cap 8, a fixed box (``changes``: flat names or
+        parts, override)."""
+        return cls(**PAPER).replace(**changes)
 
     @property
     def preset(self) -> str | None:
@@ -213,33 +198,47 @@ class TrackerConfig:
         return "default" if self == TrackerConfig() else None
 
     def replace(self, **changes) -> "TrackerConfig":
-        return dataclasses.replace(self, **changes)
+        """This config with ``changes``: flat names (``n=6``, ``memory="single"``, ``recover=False``) or
+        parts (``retina=Retina(n=6)``, ``recovery=None``); the settings of a part switched off or
+        of the other memory are kept (``dormant``), so switching back gives them again."""
+        new = object.__new__(TrackerConfig)
+        new._set(_expand(self.flat(), changes))
+        return new
 
     def make_filter(self):
-        return make_filter(self.filter, **dict(self.filter_params))
+        return self.encoder.make()
 
     def retina_for(self, box_wh) -> tuple[int, int]:
         """Retina ``(h, w)`` in cells for a box of ``(w, h)`` pixels."""
         bw, bh = float(box_wh[0]), float(box_wh[1])
-        cell = max(1.0, max(bw, bh) / self.max_cells)
+        cell = max(1.0, max(bw, bh) / self.retina.max_cells)
         return (max(1, int(round(bh / cell))), max(1, int(round(bw / cell))))
 
+    def flat(self) -> dict:
+        """Every flat setting (:data:`FLAT`, in its order) and its value."""
+        return {name: self._value(name) for name in FLAT}
+
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["filter_params"] = dict(self.filter_params)
-        return d
+        """The flat settings as JSON takes them (``filter_params`` a dict): the first 44 always (the
+        settings of the flat config, so stored dicts and settings hashes stay), the later ones
+        (:data:`~jwnn.track.flat.NEW`, once module constants) where they differ from their defaults."""
+        d = self.flat()
+        d["filter_params"] = dict(self.encoder.params)
+        return {k: v for k, v in d.items() if k not in NEW or not _same(v, DEFAULTS[k])}
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrackerConfig":
+        """The config of a flat dict (:meth:`to_dict`, e.g. a ``metrics.json`` ``config`` or an eval
+        result's ``settings``; JSON lists read as tuples)."""
         d = dict(d)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
+        unknown = set(d) - set(FLAT)
         if unknown:
-            raise ValueError(f"unknown tracker settings {sorted(unknown)}; known: {sorted(known)}")
-        if "filter_params" in d and isinstance(d["filter_params"], dict):
+            raise ValueError(f"unknown tracker settings {sorted(unknown)}; known: {sorted(FLAT)}")
+        if isinstance(d.get("filter_params"), dict):
             d["filter_params"] = tuple(sorted(d["filter_params"].items()))
-        if isinstance(d.get("scales"), list):
-            d["scales"] = tuple(d["scales"])
+        for key in ("scales", "mask_bins"):
+            if isinstance(d.get(key), list):
+                d[key] = tuple(d[key])
         return cls(**d)
 
 

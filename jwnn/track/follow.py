@@ -55,7 +55,7 @@ class FollowResult(NamedTuple):
 
     camera: np.ndarray  # [T, 4] camera window (x, y, w, h) in frame pixels (integer crop offsets)
     boxes: np.ndarray  # [T, 4] tracker box in frame pixels
-    mi_centres: np.ndarray  # [T, 2] MI centre (config.centre) in frame pixels
+    mi_centres: np.ndarray  # [T, 2] MI centre (config.retina.centre) in frame pixels
     pointing_error: np.ndarray  # [T] distance of the tracker box centre from the camera centre
     target_offset: np.ndarray  # [T] distance of the true centre from the camera centre (NaN: no truth)
     inside: np.ndarray  # [T] bool: the true centre lies inside the camera window (False: no truth)
@@ -143,8 +143,8 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     T = len(clip)
     frame_hw = np.array(clip.frame_shape, np.float64)  # (H, W)
     box0 = np.asarray(clip.first_box, np.float64)
-    cell0 = max(1.0, max(box0[2], box0[3]) / config.max_cells)
-    margin_px = config.radius * config.stride * cell0
+    cell0 = max(1.0, max(box0[2], box0[3]) / config.retina.max_cells)
+    margin_px = config.search.radius * config.search.stride * cell0
     size = camera_size(clip.frame_shape, box0, camera, margin_px)
     centre0 = box0[:2] + box0[2:] / 2
     p = _clamp_camera(centre0 - np.array(size, np.float64) / 2, size, frame_hw)
@@ -160,7 +160,7 @@ def follow(clip: Clip, config: TrackerConfig | None = None, camera=DEFAULT_CAMER
     vel = [np.zeros(2)]
     v = omega = np.float32(0.0)
     cell = np.asarray(stepper.state.size, np.float64) / np.array(stepper.trk.retina, np.float64)  # (cy, cx) px per cell
-    step_px = cell * config.stride
+    step_px = cell * config.search.stride
 
     def servo_on(last):
         """The servo law on a step's best displacement: the new (v, omega)."""

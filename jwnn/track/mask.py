@@ -39,8 +39,8 @@ MODES = ("nearest", "bilinear")
 
 
 def threshold_of(config: Any) -> float:
-    """The mask threshold of a tracker config (``config.mask_threshold`` when it has one)."""
-    return float(getattr(config, "mask_threshold", DEFAULT_THRESHOLD))
+    """The mask threshold of a tracker config (``config.mask.threshold`` when it has one)."""
+    return float(getattr(getattr(config, "mask", None), "threshold", DEFAULT_THRESHOLD))
 
 
 def _neighbours(m, fill: bool):

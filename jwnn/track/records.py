@@ -68,7 +68,8 @@ EVAL_OUTPUTS = frozenset({"mi_centre", "mask"})  # TE from the MI centre, J / F 
 
 def mask_shape(config: TrackerConfig, retina: tuple) -> tuple:
     """The shape of ``StepOutput.mask``: the segmenter's grid, or the retina's cells (``mask_cells = 0``)."""
-    return (config.mask_cells, config.mask_cells) if config.mask_cells else tuple(retina)
+    cells = config.mask.cells
+    return (cells, cells) if cells else tuple(retina)
 
 
 def as_outputs(outputs) -> frozenset:

@@ -25,8 +25,8 @@ def tile_search(plan: Plan, state: TrackerState, frame, usual_best, table) -> Fo
     """``scan_tiles`` more regions of the frame, besides the usual search (whose best score is
     ``usual_best``): ``found`` when a tile window scores ``reacquire`` times the reference and beats
     the usual search, with what re-acquiring there needs."""
-    cfg, R, side = plan.config, plan.config.radius, plan.side
-    c = cfg.scan_stride
+    rec, R, side = plan.recovery, plan.search.radius, plan.side
+    c = rec.scan_stride
     cell = state.size / plan.grid
     spacing = (2 * R * c + 1) * cell  # [2] px covered by one tile's window positions
     tiles_yx = jnp.maximum(jnp.ceil(state.frame_hw / spacing), 1.0).astype(jnp.int32)  # [2]
@@ -41,14 +41,14 @@ def tile_search(plan: Plan, state: TrackerState, frame, usual_best, table) -> Fo
         return pos_k, bits, score.astype(jnp.float32)
 
     # this frame's tiles, one look vmapped over them: [tiles, 2], [tiles, Hr, Wr(, B)], [tiles, side, side]
-    poses, tile_bits, maps = jax.vmap(tile)((state.lost_frames * cfg.scan_tiles
-                                             + jnp.arange(cfg.scan_tiles, dtype=jnp.int32)) % total)
+    poses, tile_bits, maps = jax.vmap(tile)((state.lost_frames * rec.scan_tiles
+                                             + jnp.arange(rec.scan_tiles, dtype=jnp.int32)) % total)
     flat = jnp.argmax(maps.reshape(-1))
     k, rest = flat // (side * side), flat % (side * side)
     by, bx = rest // side, rest % side
     dy, dx = by - R, bx - R
     best = maps.reshape(-1)[flat]
-    found = (best >= cfg.reacquire * state.reference) & (best > usual_best)
+    found = (best >= rec.reacquire * state.reference) & (best > usual_best)
     pos_k = poses[k]
     limit = jnp.maximum(state.frame_hw - state.size, 0.0)
     jump = jnp.clip(pos_k + jnp.stack([dy, dx]).astype(jnp.float32) * c * cell, 0.0, limit)

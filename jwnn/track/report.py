@@ -55,15 +55,15 @@ def cell_mask(plan: Plan, window, img: Images):
     vote for the object (``support``) and / or whose colour is the target's (``mask_source``); with
     the single one the retina bits on where the learned shape is (the papers' filters are foreground
     masks); cleaned by :func:`jwnn.track.mask.cell_mask_of`."""
-    cfg = plan.config
+    mask = plan.mask
     if plan.two_class:
-        on = img.support > cfg.mask_threshold
-        if plan.colour_planes is not None and cfg.mask_source != "support":
+        on = img.support > mask.threshold
+        if plan.colour_planes is not None and mask.source != "support":
             a, b = plan.colour_planes
             colour = 2 * window[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # posterior > 0.5
-            on = colour if cfg.mask_source == "colour" else on & colour
+            on = colour if mask.source == "colour" else on & colour
     else:
-        on = (img.retina > 0) & (img.mi_norm > cfg.mask_threshold)
+        on = (img.retina > 0) & (img.mi_norm > mask.threshold)
     return cell_mask_of(on)
 
 
@@ -71,19 +71,19 @@ def report(plan: Plan, state: TrackerState, seen: Seen) -> StepOutput:
     """The StepOutput of ``state`` (the state after the frame) and ``seen``; what was not asked for
     (the plan's outputs) is None and not computed. With ``box_refit`` the box moves towards the
     extent of the cell mask."""
-    cfg, want = plan.config, plan.outputs
+    want = plan.outputs
     cell = state.size / plan.grid
     box = yx_to_box(state.pos, state.size)
     best = seen.score.max().astype(jnp.float32) / plan.num
     img = images(plan, state, seen, cell)
     mask = cell_mask(plan, seen.window, img) if plan.need_mask else None
-    if cfg.box_refit > 0:  # the reported box moves towards the extent of the object mask
-        box = refit(box, mask, cell, cfg.box_refit)
+    if plan.mask.box_refit > 0:  # the reported box moves towards the extent of the object mask
+        box = refit(box, mask, cell, plan.mask.box_refit)
     keep = lambda name, value: value if name in want else None
     return StepOutput(
         box=box,
         centre=box[:2] + box[2:] / 2,
-        mi_centre=keep("mi_centre", img.robust_xy if cfg.centre == "robust" else img.plain_xy),
+        mi_centre=keep("mi_centre", img.robust_xy if plan.config.retina.centre == "robust" else img.plain_xy),
         mi_centre_robust=keep("mi_centre_robust", img.robust_xy),
         response=best,
         confidence=seen.confidence,
