@@ -129,18 +129,18 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
 
 def fusion_gain(config, clip, box, retina, reps: int = 60, rounds: int = 15) -> dict:
     """What :func:`jwnn.fusion.materialize` saves: the step (every output, and the harness's) built with
-    it and without it (``jwnn.fusion.ENABLED``), interleaved rounds in this process, on frame 1 of
-    ``clip``. ``*_saved`` is the median over rounds of each round's ``1 - with / without``."""
+    it and without it (``jwnn.fusion.ENABLED``, part of the build's key: each setting builds its own),
+    interleaved rounds in this process, on frame 1 of ``clip``. ``*_saved`` is the median over rounds
+    of each round's ``1 - with / without``."""
     from jwnn import fusion
     from jwnn.track import build
-    from jwnn.track.tracker import EVAL_OUTPUTS, clear_built
+    from jwnn.track.tracker import EVAL_OUTPUTS
 
     frame = jax.device_put(clip.frame(1))
     calls = {}
     try:
         for on in (False, True):
             fusion.ENABLED = on
-            clear_built()
             for tag, outputs in (("all", None), ("eval", EVAL_OUTPUTS)):
                 trk = build(config, retina, outputs=outputs)
                 state, _ = trk.step(trk.init(clip.frame(0), box), frame)
@@ -148,7 +148,6 @@ def fusion_gain(config, clip, box, retina, reps: int = 60, rounds: int = 15) -> 
                 calls[tag, on] = (trk.step, state)
     finally:
         fusion.ENABLED = True
-        clear_built()
 
     t = {k: [] for k in calls}
     for _ in range(rounds):

@@ -1,13 +1,13 @@
 """The pixel-colour segmenter's own settings against what they cost: J and F of the default tracker's
-mask on the DAVIS clips (and the dough clip, scored apart) with some of :mod:`jwnn.track.segment`'s
-constants changed, beside the segmenter's time a frame.
+mask on the DAVIS clips (and the dough clip, scored apart) with some of the segmenter's settings
+changed, beside the segmenter's time a frame.
 
-The constants that set the segmenter's work (``RING_SAMPLES``: reads per ring cell side,
-``RING_CELLS``: the ring's grid, ``UPDATE_STRIDE``: which of the mask's cells the object's
-histograms learn from, ...) are module constants, not ``TrackerConfig`` fields: each variant sets
-them for its run (read when the step is traced; the built trackers are cleared before and after)
-and puts them back. The boxes do not change with them (nothing the tracker does reads the
-segmenter), so a variant moves only the masks.
+The settings that set the segmenter's work (``mask_ring_samples``: reads per ring cell side,
+``mask_ring_cells``: the ring's grid, ``mask_update_stride``: which of the mask's cells the object's
+histograms learn from, ...) are fields of the config's :class:`~jwnn.track.parts.Mask` (their flat
+names here): each variant is the config with them changed, so its tracker is built and compiled
+apart. The boxes do not change with them (nothing the tracker does reads the segmenter), so a
+variant moves only the masks.
 
 The time is the segmenter alone: :func:`jwnn.track.segment.step` over the dough clip's frames in
 one ``lax.scan`` (its boxes the truth), learning every frame and learning none, the median of
@@ -15,14 +15,14 @@ one ``lax.scan`` (its boxes the truth), learning every frame and learning none, 
 alike); ``*_ratio`` is against the first variant's (the defaults) in each round.
 
     python experiments/segmenter_settings.py [--clips DIR] [--only a,b] [--rounds 7]
-        [--variants "RING_SAMPLES=1;UPDATE_STRIDE=4;RING_SAMPLES=1,RING_CELLS=32"] [--json out.json]
+        [--variants "mask_ring_samples=1;mask_update_stride=4;mask_ring_samples=1,mask_ring_cells=32"]
+        [--json out.json]
 
 Prints a markdown table and one JSON line.
 """
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
@@ -34,52 +34,41 @@ import jax.numpy as jnp
 import numpy as np
 
 from jwnn import metrics
+from jwnn import settings as grammar
+from jwnn.errors import SettingsError
 from jwnn.clips import load_clip, make_dough_clip
 from jwnn.track import TrackerConfig, track
 from jwnn.track import mask as track_mask
 from jwnn.track import segment
 from jwnn.track.sampling import FrameOf
-from jwnn.track.tracker import clear_built
 
 sys.path.insert(0, os.path.dirname(__file__))
 from segmentation import DEFAULT_CLIPS, mask_clips  # noqa: E402
 
-SETTINGS = ("SAMPLES", "RING", "RING_CELLS", "RING_SAMPLES", "UPDATE_STRIDE", "RATE", "MIN_SHARE")
-DEFAULT_VARIANTS = ("RING_SAMPLES=1", "RING_CELLS=32", "RING_SAMPLES=1,RING_CELLS=32", "UPDATE_STRIDE=3",
-                    "UPDATE_STRIDE=4", "RING_SAMPLES=1,UPDATE_STRIDE=4")
+SETTINGS = ("mask_samples", "mask_ring", "mask_ring_cells", "mask_ring_samples", "mask_update_stride", "mask_rate",
+            "mask_min_share")
+DEFAULT_VARIANTS = ("mask_ring_samples=1", "mask_ring_cells=32", "mask_ring_samples=1,mask_ring_cells=32",
+                    "mask_update_stride=3", "mask_update_stride=4", "mask_ring_samples=1,mask_update_stride=4")
 TIMED_FRAMES = 40  # the dough clip's first frames timed through the segmenter alone
 
 
 def parse_variant(text: str) -> dict:
-    """``"RING_SAMPLES=1,UPDATE_STRIDE=4"`` -> ``{"RING_SAMPLES": 1, "UPDATE_STRIDE": 4}`` (each value
-    of its constant's type); ``""``: the defaults."""
-    out = {}
-    for item in filter(None, (s.strip() for s in text.split(","))):
+    """``"mask_ring_samples=1,mask_update_stride=4"`` -> ``{"mask_ring_samples": 1, "mask_update_stride": 4}``
+    (each value read as its setting's type by :mod:`jwnn.settings`); ``""``: the defaults."""
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    for item in items:
         name, _, value = item.partition("=")
-        if name not in SETTINGS or not value:
+        if name.strip() not in SETTINGS or not value.strip():
             raise ValueError(f"a variant sets NAME=VALUE with NAME one of {', '.join(SETTINGS)}; got {item!r}")
-        kind = type(getattr(segment, name))
-        try:
-            out[name] = kind(value)
-        except ValueError:
-            raise ValueError(f"{name} takes a{'n int' if kind is int else ' float'}; got {value!r}") from None
-    return out
-
-
-@contextlib.contextmanager
-def settings(changes: dict):
-    """jwnn.track.segment's constants set to ``changes`` inside, the defaults back after (and the
-    built trackers cleared on both sides: a step is traced with the constants of its build)."""
-    before = {k: getattr(segment, k) for k in changes}
-    clear_built()
     try:
-        for k, v in changes.items():
-            setattr(segment, k, v)
-        yield
-    finally:
-        for k, v in before.items():
-            setattr(segment, k, v)
-        clear_built()
+        return grammar.parse(items, "variant")
+    except SettingsError as e:
+        raise ValueError(str(e)) from None
+
+
+def variant(config: TrackerConfig, changes: dict) -> TrackerConfig:
+    """``config`` with a variant's segmenter settings."""
+    return config.replace(**changes)
 
 
 def masks_j_f(clips, config: TrackerConfig) -> list[dict]:
@@ -92,35 +81,34 @@ def masks_j_f(clips, config: TrackerConfig) -> list[dict]:
     return out
 
 
-def segmenter_scan(clip, cells: int, threshold: float):
-    """A compiled ``learn -> masks`` of :func:`jwnn.track.segment.step` over the first
-    :data:`TIMED_FRAMES` frames of ``clip`` from its first box (the model of frame 0)."""
+def segmenter_scan(clip, config: TrackerConfig):
+    """A compiled ``learn -> masks`` of :func:`jwnn.track.segment.step` (with ``config``'s mask
+    settings) over the first :data:`TIMED_FRAMES` frames of ``clip`` from its first box (the model of
+    frame 0)."""
+    cells, threshold, mask = config.mask.cells, config.mask.posterior, config.mask
     n = min(TIMED_FRAMES, len(clip))
     frames = jax.device_put(np.stack([np.asarray(clip.frame(i)) for i in range(n)]))
     boxes = jnp.asarray(np.asarray(clip.boxes[:n], np.float32))
     hw = jnp.asarray(frames.shape[1:3], jnp.float32)
     x, y, w, h = (float(v) for v in clip.boxes[0])
-    model = segment.init(frames[0], jnp.array([y, x]), jnp.array([h, w]), hw, cells)
+    model = segment.init(frames[0], jnp.array([y, x]), jnp.array([h, w]), hw, cells, mask)
 
     def run(learn):
         def body(m, t):
-            mask, m = segment.step(m, FrameOf(frames, t), boxes[t], hw, cells, threshold, learn)
-            return m, mask
+            out, m = segment.step(m, FrameOf(frames, t), boxes[t], hw, cells, threshold, learn, mask)
+            return m, out
         return jax.lax.scan(body, model, jnp.arange(1, n))[1]
 
     f = jax.jit(run)
     for learn in (True, False):
-        jax.block_until_ready(f(learn))  # compiled now, with this variant's constants
+        jax.block_until_ready(f(learn))  # compiled now
     return f, n - 1
 
 
 def time_segmenter(variants: list[dict], clip, config: TrackerConfig, rounds: int) -> list[dict]:
     """The segmenter's us a frame, learning and not, of each variant: interleaved rounds, medians,
     and each round's ratio to the first variant's."""
-    runs = []
-    for changes in variants:
-        with settings(changes):
-            runs.append(segmenter_scan(clip, config.mask_cells, config.mask_posterior))
+    runs = [segmenter_scan(clip, variant(config, changes)) for changes in variants]
     t = np.zeros((len(variants), 2, rounds))
     for r in range(rounds):
         for i, (f, frames) in enumerate(runs):
@@ -145,9 +133,8 @@ def run(clips, variants: list[str], dough, rounds: int, config: TrackerConfig | 
     times = time_segmenter(parsed, dough, config, rounds)
     rows = []
     for text, changes, timed in zip(variants, parsed, times):
-        with settings(changes):
-            davis = masks_j_f(clips, config)
-            own = masks_j_f([dough], config)[0]
+        davis = masks_j_f(clips, variant(config, changes))
+        own = masks_j_f([dough], variant(config, changes))[0]
         rows.append({"variant": text or "defaults", "changes": changes,
                      "j_mean": float(np.mean([c["j_mean"] for c in davis])) if davis else float("nan"),
                      "f_mean": float(np.mean([c["f_mean"] for c in davis])) if davis else float("nan"),
@@ -155,7 +142,7 @@ def run(clips, variants: list[str], dough, rounds: int, config: TrackerConfig | 
         print(f"{rows[-1]['variant']}: J {rows[-1]['j_mean']:.3f} F {rows[-1]['f_mean']:.3f}, "
               f"{timed['learning_us']:.0f} us a learning frame", flush=True)
     return {"clips": len(clips), "timed_on": dough.name, "rounds": rounds,
-            "defaults": {k: getattr(segment, k) for k in SETTINGS}, "rows": rows}
+            "defaults": {k: config.flat()[k] for k in SETTINGS}, "rows": rows}
 
 
 def markdown(out: dict) -> str:
@@ -178,7 +165,7 @@ def main(argv=None):
     ap.add_argument("--clips", type=Path, default=DEFAULT_CLIPS)
     ap.add_argument("--only", default="", help="comma-separated clip names (default: every clip with masks)")
     ap.add_argument("--variants", default=";".join(DEFAULT_VARIANTS),
-                    help="';'-separated variants, each NAME=VALUE[,NAME=VALUE] of jwnn.track.segment's constants")
+                    help="';'-separated variants, each NAME=VALUE[,NAME=VALUE] of the segmenter's settings")
     ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--dough-frames", type=int, default=300, help="frames of the generated dough clip")
     ap.add_argument("--json", type=Path, help="also write the full result (per clip) here")

@@ -26,7 +26,8 @@ import jax.numpy as jnp
 __all__ = ["ENABLED", "materialize", "rounded"]
 
 ENABLED = True  # False: materialize is the identity, read when a step is traced (experiments/bench_speed.py
-# measures what it saves, in one process: rebuild the trackers after changing it)
+# measures what it saves, in one process); part of the key of jwnn.track.tracker.build and of the
+# compiled rollout chunks, so a step built under one setting is never reused under the other
 
 
 def materialize(x):

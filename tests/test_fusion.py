@@ -37,18 +37,17 @@ def test_materialize_takes_integers_only():
 
 @pytest.mark.slow
 def test_the_switch_makes_it_the_identity_and_a_step_the_same(monkeypatch):
-    """``fusion.ENABLED = False`` (what bench_speed compares against): no conditional, the same step."""
+    """``fusion.ENABLED = False`` (what bench_speed compares against): no conditional, the same step;
+    the switch is part of the build's key, so each setting has its own build."""
     from jwnn import fusion
     from jwnn.clips import make_dough_clip
     from jwnn.track import TrackerConfig, build
-    from jwnn.track.tracker import clear_built
 
     clip = make_dough_clip(seed=0, n_frames=30)
     cfg = TrackerConfig.paper().replace(radius=3)
-    outs = {}
+    outs, builds = {}, {}
     for on in (True, False):
         monkeypatch.setattr(fusion, "ENABLED", on)
-        clear_built()
         f = jax.jit(lambda x: jnp.take(jnp.arange(10), materialize(x % 10)))
         assert ("conditional" in f.lower(jnp.arange(4)).compile().as_text()) == on
         trk = build(cfg, (16, 16))
@@ -56,5 +55,6 @@ def test_the_switch_makes_it_the_identity_and_a_step_the_same(monkeypatch):
         for i in range(1, 6):
             state, out = trk.step(state, clip.frame(i))
         outs[on] = jax.tree.leaves(out)
-    clear_built()
+        builds[on] = trk
+    assert builds[True].step is not builds[False].step
     assert all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs[True], outs[False]))

@@ -16,7 +16,8 @@ from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 from jwnn.encode.multi import census_bits, colour_model, gradient_bits, likelihood_bits, opponent
 from jwnn.mapping import make_mapping, make_window
 from jwnn.track import TrackerConfig, memory
-from jwnn.track.tracker import FIT_FLOOR, FIT_PAD, colour_extent, probes_for, sample_region
+from jwnn.track.parts import Search
+from jwnn.track.tracker import colour_extent, probes_for, sample_region
 from reference import (ref_colour_extent, ref_address_map, ref_census, ref_fixed_table_map, ref_frequencies,
                        ref_gradient, ref_score_table, ref_table_map)
 
@@ -307,18 +308,20 @@ def test_colour_extent_matches_numpy(h, w, margin, extra, dy, dx, p, seed):
     hr, wr = h + 2 * extra, w + 2 * extra  # a search region of R = extra around the window
     on = np.random.default_rng(seed).random((hr, wr)) < p
     start = (int(np.clip(extra + dy, 0, hr - h)), int(np.clip(extra + dx, 0, wr - w)))
-    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray(start), (h, w), margin)
-    ref_e, ref_c = ref_colour_extent(on, start, (h, w), margin, FIT_FLOOR, FIT_PAD)
+    fit = Search()  # the default fit_floor and fit_pad
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray(start), (h, w), margin, fit.fit_floor, fit.fit_pad)
+    ref_e, ref_c = ref_colour_extent(on, start, (h, w), margin, fit.fit_floor, fit.fit_pad)
     assert np.allclose(np.asarray(extent), ref_e) and np.isclose(float(contrast), ref_c, atol=1e-6)
 
 
 def test_colour_extent_of_a_blob_larger_than_the_window():
     on = np.zeros((20, 20), bool)
     on[4:16, 6:14] = True  # 12 x 8 cells of object around a 6 x 6 window at (7, 7)
-    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4)
-    assert np.allclose(np.asarray(extent), [12 + FIT_PAD, 8 + FIT_PAD]) and float(contrast) > 0.5
+    floor, pad = Search().fit_floor, Search().fit_pad
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4, floor, pad)
+    assert np.allclose(np.asarray(extent), [12 + pad, 8 + pad]) and float(contrast) > 0.5
     on[:, :] = False
-    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4)
+    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray((7, 7)), (6, 6), 4, floor, pad)
     assert np.allclose(np.asarray(extent), 0) and float(contrast) == 0.0
 
 

@@ -14,7 +14,7 @@ from jwnn.track.sampling import sample_pixels, sample_reads
 import reference as ref
 
 K = SG.n_bins()
-K_HSV = SG.BINS[0] * SG.BINS[1] * SG.BINS[2]
+K_HSV = SG.DEFAULT.bins[0] * SG.DEFAULT.bins[1] * SG.DEFAULT.bins[2]
 _grid = jax.jit(SG.grid_sample, static_argnums=(4, 5))
 
 
@@ -67,10 +67,10 @@ def test_reading_some_cells_reads_the_full_grids_pixels(case, samples, seed):
 def test_colour_bins_equal_colorsys_and_the_rgb_cube(rgb):
     got = np.asarray(SG.colour_bins(jnp.asarray(rgb, jnp.float32)))
     assert got.shape == (len(rgb), 2)
-    q = SG.RGB_LEVELS
-    step = 256 // 2**SG.LUT_BITS
+    q = SG.DEFAULT.rgb_levels
+    step = 256 // 2**SG.DEFAULT.lut_bits
     for c, (g_hsv, g_rgb) in zip(rgb, got):
-        want, edge = ref.ref_hsv_bin(c // step * step + step / 2, SG.BINS)  # the quantised colour's centre
+        want, edge = ref.ref_hsv_bin(c // step * step + step / 2, SG.DEFAULT.bins)  # the quantised colour's centre
         if edge > 1e-4:  # on a bin edge float32 and float64 may round apart
             assert g_hsv == want, (c, g_hsv, want)
         r, g, b = (int(v) * q // 256 for v in c)
@@ -145,7 +145,7 @@ def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float
     pos, size, hw = jnp.array([6.0, 8.0]), jnp.array([16.0, 20.0]), jnp.array([30.0, 40.0])
     given_frame = jnp.asarray(frame, jnp.float32 if as_float else jnp.uint8)
     mask, idx, inside = SG.segment(model, given_frame, pos, size, hw, cells, threshold)
-    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), cells, SG.SAMPLES)
+    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), cells, SG.DEFAULT.samples)
     want_idx = np.asarray(SG.colour_bins(jnp.asarray(region, jnp.float32)))  # bins: test_colour_bins_equal_colorsys
     assert np.array_equal(np.asarray(idx), want_idx) and np.array_equal(np.asarray(inside), want_in)
     want = ref.ref_segment(np.asarray(model.obj, np.float64), np.asarray(model.rest, np.float64), want_idx, want_in,
@@ -153,17 +153,17 @@ def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float
     assert np.array_equal(np.asarray(mask), want)
 
     new = SG.update(model, given_frame, pos, size, hw, cells, mask, idx, inside, jnp.asarray(learn))
-    grown = np.asarray(size) * SG.RING
-    rc = min(cells, SG.RING_CELLS)
+    grown = np.asarray(size) * SG.DEFAULT.ring
+    rc = min(cells, SG.DEFAULT.ring_cells)
     ring, ring_in = ref.ref_grid_sample(frame, np.asarray(pos) - (grown - np.asarray(size)) / 2, grown, (30, 40),
-                                        rc, SG.RING_SAMPLES)
-    u = (np.arange(rc) + 0.5) / rc * SG.RING - (SG.RING - 1) / 2
+                                        rc, SG.DEFAULT.ring_samples)
+    u = (np.arange(rc) + 0.5) / rc * SG.DEFAULT.ring - (SG.DEFAULT.ring - 1) / 2
     out = (u < 0) | (u >= 1)
     ring_on = ring_in & (out[:, None] | out[None, :])
     ring_idx = np.asarray(SG.colour_bins(jnp.asarray(ring, jnp.float32)))
-    obj_w = want if want.sum() >= SG.MIN_SHARE * cells * cells else want_in
-    rate = SG.RATE if learn else 0.0
-    st = SG.UPDATE_STRIDE
+    obj_w = want if want.sum() >= SG.DEFAULT.min_share * cells * cells else want_in
+    rate = SG.DEFAULT.rate if learn else 0.0
+    st = SG.DEFAULT.update_stride
     want_obj = (1 - rate) * np.asarray(model.obj) + rate * ref.ref_density(want_idx[::st, ::st], obj_w[::st, ::st], K)
     want_rest = (1 - rate) * np.asarray(model.rest) + rate * ref.ref_density(ring_idx, ring_on, K)
     np.testing.assert_allclose(np.asarray(new.obj), want_obj, atol=1e-6)
@@ -193,8 +193,8 @@ def test_an_empty_mask_learns_the_box_and_nothing_seen_keeps_the_model():
     empty = jnp.zeros((8, 8), bool)
     _, idx, inside = SG.segment(model, frame, pos, size, hw, 8, 0.6)
     new = SG.update(model, frame, pos, size, hw, 8, empty, idx, inside, jnp.asarray(True))
-    st = SG.UPDATE_STRIDE
-    want = (1 - SG.RATE) * np.asarray(model.obj) + SG.RATE * ref.ref_density(np.asarray(idx)[::st, ::st],
+    st = SG.DEFAULT.update_stride
+    want = (1 - SG.DEFAULT.rate) * np.asarray(model.obj) + SG.DEFAULT.rate * ref.ref_density(np.asarray(idx)[::st, ::st],
                                                                                np.asarray(inside)[::st, ::st], K)
     np.testing.assert_allclose(np.asarray(new.obj), want, atol=1e-6)
     off = jnp.array([100.0, 100.0])  # a box wholly off the (real) frame: no cell inside, nothing learned
@@ -240,7 +240,7 @@ def test_a_rectangular_grid_segments_like_the_reference():
     pos, size, hw = jnp.array([6.0, 8.0]), jnp.array([10.0, 24.0]), jnp.array([30.0, 40.0])
     model = _model(rng)
     mask, idx, inside = SG.segment(model, jnp.asarray(frame), pos, size, hw, (5, 12), 0.6)
-    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), (5, 12), SG.SAMPLES)
+    region, want_in = ref.ref_grid_sample(frame, np.asarray(pos), np.asarray(size), (30, 40), (5, 12), SG.DEFAULT.samples)
     want_idx = np.asarray(SG.colour_bins(jnp.asarray(region, jnp.float32)))
     assert mask.shape == (5, 12) and SG.grid_of((5, 12)) == (5, 12) and SG.grid_of(6) == (6, 6)
     assert np.array_equal(np.asarray(idx), want_idx)
@@ -260,10 +260,10 @@ def test_the_hsv_bin_of_every_colour_key_is_that_of_its_colour_centre():
     """bins_of_key's HSV table (made by one compiled call) against hsv_bins op by op, every key."""
     from jwnn.encode.gregor import hsv_bins, rgb_to_hsv
 
-    q = 2**SG.LUT_BITS
+    q = 2**SG.DEFAULT.lut_bits
     c = (np.arange(q, dtype=np.float32) + 0.5) * (256.0 / q)
     rgb = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
     with jax.disable_jit():
-        want = np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), tuple(SG.BINS)))
+        want = np.asarray(hsv_bins(rgb_to_hsv(jnp.asarray(rgb)), tuple(SG.DEFAULT.bins)))
     got = np.asarray(SG.bins_of_key(jnp.arange(q**3, dtype=jnp.int32)))[:, 0]
     assert np.array_equal(got, want)

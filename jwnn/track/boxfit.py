@@ -1,17 +1,12 @@
 """The box's size and extent from the cells inside it: the colour extent that ``box_fit`` moves the
-size towards, and the mask extent that ``box_refit`` moves the reported box towards."""
+size towards (its settings ``fit_*`` are :class:`~jwnn.track.parts.Search`'s), and the mask extent
+that ``box_refit`` moves the reported box towards."""
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 
-__all__ = ["FIT_STEP", "FIT_FLOOR", "FIT_PAD", "FIT_CONTRAST", "colour_extent", "refit"]
-
-FIT_STEP = 1.1  # box_fit: the most the size follows the colour extent in one frame (a factor per axis)
-FIT_FLOOR = 0.35  # box_fit: rows / columns with at least this share of the fullest one's object cells count
-FIT_PAD = 0.5  # box_fit: cells added to the spanned rows / columns (the kept edge rows are partly object)
-FIT_CONTRAST = 0.5  # box_fit: the size follows the colour only while the window is this much more
-# object-coloured than the band around it (on the real clips it rarely is; on the dough clip it is)
+__all__ = ["colour_extent", "refit"]
 
 
 def refit(box, mask, cell, weight: float):
@@ -26,15 +21,16 @@ def refit(box, mask, cell, weight: float):
     return jnp.where(ok, (1.0 - weight) * box + weight * fit.astype(jnp.float32), box)
 
 
-def colour_extent(on, start, shape, margin: int, floor: float = FIT_FLOOR):
+def colour_extent(on, start, shape, margin: int, floor: float, pad: float):
     """Extent of the object-coloured cells around a window, from their row and column profiles.
 
     ``on [Hr, Wr]`` marks the cells of the search region whose colour posterior is above 0.5; the
     window's top-left cell is ``start (y, x)`` and its size ``shape (h, w)`` cells. The cells of the
     window and of a band of ``margin`` cells around it (clamped to the region) are counted per row
     and per column; the object spans the rows (columns) whose count is at least ``floor`` of the
-    largest one, so a few stray cells do not stretch it. Returns ``(extent [2], share)``: the
-    (rows, columns) spanned, and the contrast: the share of on cells inside the window minus
+    largest one, so a few stray cells do not stretch it (``fit_floor``), and ``pad`` cells are added
+    to each span (``fit_pad``: the kept edge rows are partly object). Returns ``(extent [2], share)``:
+    the (rows, columns) spanned, and the contrast: the share of on cells inside the window minus
     the share in the band around it.
     """
     h, w = shape
@@ -48,7 +44,7 @@ def colour_extent(on, start, shape, margin: int, floor: float = FIT_FLOOR):
         keep = profile >= floor * jnp.maximum(profile.max(), 1.0)
         first = jnp.argmax(keep)
         last = keep.shape[0] - 1 - jnp.argmax(keep[::-1])
-        return jnp.where(keep.any(), last - first + 1 + FIT_PAD, 0).astype(jnp.float32)
+        return jnp.where(keep.any(), last - first + 1 + pad, 0).astype(jnp.float32)
 
     iy = jnp.arange(ph) - (start[0] - y0)
     ix = jnp.arange(pw) - (start[1] - x0)

@@ -24,12 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn import timing
+from jwnn import fusion, timing
 from jwnn.errors import FrameError
 from jwnn.track import segment
 from jwnn.track.sampling import FrameOf
 from jwnn.track.stepper import fetch
-from jwnn.track import tracker
 from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
 
 CHUNK = 32  # frames a compiled call steps (the last chunk of a clip stops early)
@@ -38,7 +37,9 @@ _EXECUTABLES: dict = {}
 
 
 def cached(key, make):
-    """``(make(), compile seconds)``, kept under ``key`` (the 16 latest; 0 s when cached)."""
+    """``(make(), compile seconds)``, kept under ``key`` and :data:`jwnn.fusion.ENABLED` (read when
+    the executable is traced; the 16 latest; 0 s when cached)."""
+    key = (*key, fusion.ENABLED)
     if key in _EXECUTABLES:
         return _EXECUTABLES[key], 0.0
     t0 = timing.now()
@@ -47,14 +48,6 @@ def cached(key, make):
         _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
     _EXECUTABLES[key] = made
     return made, timing.now() - t0
-
-
-def forget() -> None:
-    """Drop every kept executable (:func:`jwnn.track.tracker.clear_built` calls it)."""
-    _EXECUTABLES.clear()
-
-
-tracker.ON_CLEAR.append(forget)
 
 
 def compiled() -> tuple:
@@ -141,21 +134,22 @@ def batched_chunk(trk: DRASiWTracker, states, chunk: int, frame_shape: tuple, ba
                   lambda: jax.jit(run).lower(states, spec, jnp.int32(0)).compile())
 
 
-def segmenter_chunk(cells: int, threshold: float, model, frame_hw, chunk: int, frame_shape: tuple):
+def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chunk: int, frame_shape: tuple):
     """``(executable, compile seconds)``: ``exe(model, frames [C, H, W, 3], frame_hw, boxes [C, 4],
     learned [C], count) -> (model, masks [C, cells, cells])``, the segmenter's frames of a chunk
-    over the tracker's boxes (:func:`jwnn.track.segment.step`)."""
+    over the tracker's boxes (:func:`jwnn.track.segment.step`; ``settings``: the config's
+    :class:`~jwnn.track.parts.Mask`)."""
 
     def run(m, fs, hw, boxes, learned, count):
         def body(mm, t):
-            mask, mm = segment.step(mm, FrameOf(fs, t), boxes[t], hw, cells, threshold, learned[t])
+            mask, mm = segment.step(mm, FrameOf(fs, t), boxes[t], hw, cells, threshold, learned[t], settings)
             return mm, mask
         return ranged(body, count, 0, chunk, m, jax.ShapeDtypeStruct((cells, cells), jnp.bool_))
 
     spec = _chunk_spec(chunk, tuple(frame_shape))
     boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
     learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
-    return cached(("segment", cells, float(threshold), chunk, spec.shape, jax.tree.structure(model)),
+    return cached(("segment", cells, float(threshold), settings, chunk, spec.shape, jax.tree.structure(model)),
                   lambda: jax.jit(run).lower(model, spec, frame_hw, boxes, learned, jnp.int32(0)).compile())
 
 
@@ -276,7 +270,7 @@ def roll(trk: DRASiWTracker, state, read: Callable[[int], Chunk], n: int, chunk:
     """Step frames ``1 .. n`` from ``state`` through compiled chunks; ``read(start)`` gives the
     :class:`Chunk` of frames ``start ..`` (called on a reader thread, one chunk ahead).
 
-    ``segmenter=(cells, threshold)``: ``trk`` is the box tracker (its step makes no mask) and
+    ``segmenter=(cells, threshold, the config's Mask)``: ``trk`` is the box tracker (its step makes no mask) and
     ``state.seg`` the segmenter's first model; the masks come from the segmenter's own chunks,
     one chunk behind, and the returned state carries its last model. ``progress``: a tqdm-like bar.
     """
@@ -364,7 +358,7 @@ def rollout(config, frames, box, outputs=None, *, grid=None, frame_hw=None, chun
         streams = usable_cores() >= 2 and n > chunk
     segmenter = None
     if streams and trk.seg_cells:  # the step's mask is the segmenter's: the box tracker steps alone
-        segmenter = (trk.seg_cells, config.mask_posterior)
+        segmenter = (trk.seg_cells, config.mask.posterior, config.mask)
         trk_run = build(config, trk.retina, trk.outputs - {"mask"})
     else:
         trk_run = trk

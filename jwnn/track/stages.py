@@ -29,7 +29,7 @@ from jwnn import ram
 from jwnn.fusion import rounded
 from jwnn.interface import box_to_yx
 from jwnn.track import memory, segment
-from jwnn.track.boxfit import FIT_CONTRAST, FIT_STEP, colour_extent
+from jwnn.track.boxfit import colour_extent
 from jwnn.track.peaks import confidence_of, ring, subcell, weighted
 from jwnn.track.plan import Plan, binarise, centre_window, look, score_table, window_votes
 from jwnn.track.policies import imprint
@@ -72,11 +72,11 @@ def choose(plan: Plan, looks: tuple) -> Choice:
     """The best window of the looks' score maps, each weighted by its probe (:func:`weighted`): with
     one probe (the papers' tracker) the first maximum or the centre-most (``ties``), exactly as
     :func:`jwnn.ram.best_position`; with several, the first in probe then row-major order."""
-    R, side = plan.config.radius, plan.side
+    R, side = plan.search.radius, plan.side
     if len(looks) == 1:
         k = jnp.zeros((), jnp.int32)
         score = looks[0].score
-        dy, dx = ram.best_position(score, plan.config.ties)
+        dy, dx = ram.best_position(score, plan.search.ties)
         by, bx = dy + R, dx + R
     else:
         maps = jnp.stack([weighted(lk.score, p.weight) for lk, p in zip(looks, plan.probes)])  # [K, side, side]
@@ -86,22 +86,23 @@ def choose(plan: Plan, looks: tuple) -> Choice:
         dy, dx = by - R, bx - R
         score = jnp.stack([lk.score for lk in looks])[k]
     pos, size, cell = _pick(looks, k, "pos"), _pick(looks, k, "size"), _pick(looks, k, "cell")
-    stride = plan.strides[k] if len(looks) > 1 else float(plan.config.stride)
+    stride = plan.strides[k] if len(looks) > 1 else float(plan.search.stride)
     return Choice(k, by, bx, dy, dx, score, pos, size, cell, stride)
 
 
 def _fitted(plan: Plan, state: TrackerState, looks: tuple, choice: Choice, size):
     """``size`` moved ``box_fit`` of the way towards the extent of the object-coloured cells around
-    the chosen window (at most ``FIT_STEP`` a frame, only while their contrast is ``FIT_CONTRAST``)."""
-    R, s = plan.config.radius, plan.config.stride
+    the chosen window (at most ``fit_step`` a frame, only while their contrast is ``fit_contrast``)."""
+    search = plan.search
+    R, s = search.radius, search.stride
     a, b = plan.colour_planes
     bits_k = _pick(looks, choice.k, "bits")
     on = 2 * bits_k[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # [Hr, Wr] posterior > 0.5
     at = jnp.stack([(choice.dy + R) * s, (choice.dx + R) * s])
-    extent, contrast = colour_extent(on, at, plan.retina, plan.fit_margin)
+    extent, contrast = colour_extent(on, at, plan.retina, plan.fit_margin, search.fit_floor, search.fit_pad)
     fit = extent * choice.cell * size / choice.size  # the extent in the new size's units
-    fit = jnp.clip(fit, size / FIT_STEP, size * FIT_STEP)
-    size = jnp.where(contrast >= FIT_CONTRAST, size + plan.box_fit * (fit - size), size)
+    fit = jnp.clip(fit, size / search.fit_step, size * search.fit_step)
+    size = jnp.where(contrast >= search.fit_contrast, size + plan.box_fit * (fit - size), size)
     return jnp.clip(size, 4.0, state.frame_hw)
 
 
@@ -109,15 +110,15 @@ def move(plan: Plan, state: TrackerState, looks: tuple, choice: Choice) -> Moved
     """Where the box goes: the chosen window's displacement (refined to a fraction of a step with
     ``subcell``), the size after the chosen probe's factor (``scale_rate``) and the colour extent
     (``box_fit``), the box kept centred on its window and clamped to the frame."""
-    cfg = plan.config
+    search = plan.search
     steps = jnp.stack([choice.dy, choice.dx]).astype(jnp.float32)
-    if cfg.subcell:  # a parabola through the peak and its two neighbours, per axis
+    if search.subcell:  # a parabola through the peak and its two neighbours, per axis
         steps = steps + subcell(choice.score, choice.by, choice.bx)
     offset = steps * choice.stride * choice.cell
     factor = plan.factors[choice.k]
     size = state.size
     if len(plan.probes) > 1:
-        size = state.size * (1.0 + cfg.scale_rate * (factor - 1.0))
+        size = state.size * (1.0 + search.scale_rate * (factor - 1.0))
         size = jnp.clip(size, 4.0, state.frame_hw)
     if plan.box_fit > 0:  # the size moves towards the extent of the object-coloured cells
         size = _fitted(plan, state, looks, choice, size)
@@ -133,9 +134,9 @@ def _trained_windows(plan: Plan, by, bx, score):
     side = plan.side
     ys, xs = ring(by, bx, plan.ring_d, side)
     picks = [jnp.stack([by * side + bx]), ys * side + xs]
-    if plan.config.distractors:
+    if plan.memory.distractors:
         far = (jnp.abs(plan.yy - by) > 2) | (jnp.abs(plan.xx - bx) > 2)
-        _, idx = jax.lax.top_k(jnp.where(far, score, -jnp.inf).reshape(-1), plan.config.distractors)
+        _, idx = jax.lax.top_k(jnp.where(far, score, -jnp.inf).reshape(-1), plan.memory.distractors)
         picks.append(idx)
     return jnp.concatenate(picks).astype(jnp.int32)
 
@@ -143,7 +144,7 @@ def _trained_windows(plan: Plan, by, bx, score):
 def _chosen_window(plan: Plan, looks: tuple, choice: Choice):
     """The chosen window's bits ``[h, w(, B)]``."""
     if len(set(p.stride for p in plan.probes)) == 1:
-        return centre_window(plan, _pick(looks, choice.k, "bits"), choice.dy, choice.dx, plan.config.stride)
+        return centre_window(plan, _pick(looks, choice.k, "bits"), choice.dy, choice.dx, plan.search.stride)
     # probes of several strides: slice each probe's own window, keep the chosen one
     return jnp.stack([centre_window(plan, lk.bits, choice.dy, choice.dx, p.stride)
                       for lk, p in zip(looks, plan.probes)])[choice.k]
@@ -154,24 +155,24 @@ def learn(plan: Plan, state: TrackerState, looks: tuple, choice: Choice) -> Lear
     (``learn_threshold``; never a lost target), and the memory after this frame: the two-class
     memory trained on the chosen window against the surroundings' windows, or the single one by its
     policy on the chosen window."""
-    cfg = plan.config
+    mem, recovery = plan.memory, plan.recovery
     best = choice.score.reshape(-1)[choice.by * plan.side + choice.bx].astype(jnp.float32)
     ref = jnp.where(state.reference > 0, state.reference, jnp.maximum(best, 1e-6)) if plan.two_class \
         else state.reference
     confidence = best / jnp.maximum(ref, 1e-6)
-    learned = confidence >= cfg.learn_threshold
-    if cfg.recover:  # a lost target is not learned
-        learned = learned & (confidence >= cfg.lost_threshold)
+    learned = confidence >= mem.learn_threshold
+    if recovery is not None:  # a lost target is not learned
+        learned = learned & (confidence >= recovery.lost_threshold)
     win = _chosen_window(plan, looks, choice)
     if plan.two_class:  # the trained windows' addresses, read from the chosen probe's address map
         at = _trained_windows(plan, choice.by, choice.bx, choice.score)
         picked = [lk.addr.reshape(plan.num, -1)[:, at].T for lk in looks]  # [1 + K, N] of each probe
         picked = picked[0] if len(looks) == 1 else jnp.stack(picked)[choice.k]  # not the stacked maps (MBs)
-        trained = memory.update(state.counters, picked[:1], picked[1:], cfg.rate, cfg.surround_rate)
+        trained = memory.update(state.counters, picked[:1], picked[1:], mem.rate, mem.surround_rate)
         counters = jax.tree.map(lambda a, b: jnp.where(learned, a, b), trained, state.counters)
     else:
-        trained = plan.policy(state.counters, ram.addresses(win, plan.mapping), cfg.cap, plan.strength)
-        gated = cfg.learn_threshold > 0 or cfg.recover  # otherwise every frame learns (the papers')
+        trained = plan.policy(state.counters, ram.addresses(win, plan.mapping), mem.cap, plan.strength)
+        gated = mem.learn_threshold > 0 or recovery is not None  # otherwise every frame learns (the papers')
         counters = jnp.where(learned, trained, state.counters) if gated else trained
     return Learned(counters, ref, best, confidence, learned, win)
 
@@ -180,16 +181,16 @@ def advance(plan: Plan, state: TrackerState, fstate, choice: Choice, moved: Move
     """The state after a frame: the moved box, the learned memory, the filter's state ``fstate``, the
     velocity prior and the reference updated; with ``recover``, whether the target is lost (then
     the box keeps its size)."""
-    cfg = plan.config
+    v, recovery = plan.search.velocity, plan.recovery
     pos, size = moved.pos, moved.size
     velocity = state.velocity
-    if cfg.velocity > 0:
-        velocity = cfg.velocity * (pos - state.pos) + (1.0 - cfg.velocity) * state.velocity
+    if v > 0:
+        velocity = v * (pos - state.pos) + (1.0 - v) * state.velocity
     reference = jnp.where(learnt.learned, 0.9 * learnt.ref + 0.1 * learnt.best, learnt.ref) if plan.two_class \
         else state.reference
     lost = state.lost
-    if cfg.recover:  # below lost_threshold: the box keeps its size, the next frames also search tiles
-        lost = learnt.confidence < cfg.lost_threshold
+    if recovery is not None:  # below lost_threshold: the box keeps its size, the next frames also search tiles
+        lost = learnt.confidence < recovery.lost_threshold
         size = jnp.where(lost, state.size, size)
         pos = jnp.clip(jnp.where(lost, choice.pos + moved.offset + (choice.size - size) / 2, pos), 0.0,
                        jnp.maximum(state.frame_hw - size, 0.0)) if len(plan.probes) > 1 else pos
@@ -214,8 +215,8 @@ def usual_step(plan: Plan, state: TrackerState, frame, table):
 def segmented(plan: Plan, new: TrackerState, out, frame):
     """The segmenter's mask over the output box, and its model after this frame (:func:`segment.step`):
     ``(state, StepOutput)`` with them."""
-    mask, seg = segment.step(new.seg, frame, out.box, new.frame_hw, plan.seg_cells, plan.config.mask_posterior,
-                             out.learned)
+    mask, seg = segment.step(new.seg, frame, out.box, new.frame_hw, plan.seg_cells, plan.mask.posterior,
+                             out.learned, plan.mask)
     return new._replace(seg=seg), out._replace(mask=mask)
 
 
@@ -224,7 +225,7 @@ def step(plan: Plan, state: TrackerState, frame, scanning: bool = True):
     lost-target tile search out, which is what the step does anyway for a state that is not lost."""
     table = score_table(plan, state.counters)  # [N, 2**n] (two-class; None for the single memory), once a step
     tracked, out = usual_step(plan, state, frame, table)
-    if plan.config.recover:
+    if plan.recovery is not None:
         tracked = tracked._replace(lost_frames=jnp.where(state.lost & tracked.lost, state.lost_frames + 1, 0))
         found = recover(plan, state, frame, out.response * plan.num, table, scanning)
         tracked, out = reacquire(plan, state, tracked, out, found, table)
@@ -236,7 +237,7 @@ def batch_step(plan: Plan, states: TrackerState, frames):
     becomes a select that searches the tiles for every clip every frame; here the tiles are searched
     (for every clip) only on frames where some clip is lost, and a clip that is not lost takes the
     not-lost branch either way, so the result is ``vmap(step)``'s."""
-    if not plan.config.recover:
+    if plan.recovery is None:
         return jax.vmap(partial(step, plan))(states, frames)
     return jax.lax.cond(jnp.any(states.lost), jax.vmap(partial(step, plan)),
                         jax.vmap(lambda a, b: step(plan, a, b, False)), states, frames)
@@ -245,7 +246,7 @@ def batch_step(plan: Plan, states: TrackerState, frames):
 def init(plan: Plan, frame, box, frame_hw=None) -> TrackerState:
     """The first state from ``frame`` and the box ``(x, y, w, h)`` on it (``frame_hw``: the real
     frame's (H, W) when the frame is padded; default its shape): the memory trained on the box."""
-    R, s = plan.config.radius, plan.config.stride
+    R, s = plan.search.radius, plan.search.stride
     frame = jnp.asarray(frame)
     box = jnp.asarray(box, jnp.float32)
     hw = jnp.array(frame.shape[:2], jnp.float32) if frame_hw is None else jnp.asarray(frame_hw, jnp.float32)
@@ -263,7 +264,7 @@ def init(plan: Plan, frame, box, frame_hw=None) -> TrackerState:
         counters = imprint(jnp.zeros((plan.num, plan.locs), plan.dtype), obj, plan.strength)
         reference = jnp.asarray(plan.num, jnp.float32)
     zero2 = jnp.zeros(2, jnp.float32)
-    seg = segment.init(frame, pos, size, hw, plan.seg_cells) if plan.seg_cells else ()
+    seg = segment.init(frame, pos, size, hw, plan.seg_cells, plan.mask) if plan.seg_cells else ()
     return TrackerState(counters, pos, size, hw, fstate, jnp.zeros((), jnp.int32), zero2,
                         reference.astype(jnp.float32), jnp.zeros((), bool), jnp.zeros((), jnp.int32), seg)
 

@@ -41,9 +41,10 @@ from typing import Callable, NamedTuple
 
 import jax
 
+from jwnn import fusion
 from jwnn.interface import as_box, check_box_in_frame, check_frame
 from jwnn.track import stages
-from jwnn.track.boxfit import FIT_CONTRAST, FIT_FLOOR, FIT_PAD, FIT_STEP, colour_extent
+from jwnn.track.boxfit import colour_extent
 from jwnn.track.config import TrackerConfig
 from jwnn.track.plan import Probe, make_plan, probes_for
 from jwnn.track.records import (ALL_OUTPUTS, BOX_ONLY, EVAL_OUTPUTS, OPTIONAL_OUTPUTS, StepOutput, TrackerState,
@@ -52,7 +53,7 @@ from jwnn.track.sampling import sample_region
 
 __all__ = ["TrackerState", "StepOutput", "DRASiWTracker", "OPTIONAL_OUTPUTS", "ALL_OUTPUTS", "BOX_ONLY",
            "EVAL_OUTPUTS", "as_outputs", "mask_shape", "Probe", "probes_for", "colour_extent", "sample_region",
-           "FIT_STEP", "FIT_FLOOR", "FIT_PAD", "FIT_CONTRAST", "build", "clear_built", "make_tracker", "start"]
+           "build", "make_tracker", "start"]
 
 
 class DRASiWTracker(NamedTuple):
@@ -76,25 +77,16 @@ def build(config: TrackerConfig, retina: tuple, outputs=None) -> DRASiWTracker:
     others are None in its StepOutput. The box, the state and every always-present field are the
     same whatever is asked (tests/test_outputs.py).
     """
-    return _build(config, tuple(int(v) for v in retina), as_outputs(outputs))
-
-
-ON_CLEAR: list = []  # what else clear_built empties (the rollout registers its compiled chunks)
-
-
-def clear_built() -> None:
-    """Forget the trackers :func:`build` made, so the next build traces again (after changing a
-    module-level setting read when a step is traced, e.g. ``jwnn.fusion.ENABLED`` or a constant of
-    :mod:`jwnn.track.segment`), and the compiled rollout chunks made from them."""
-    _build.cache_clear()
-    for forget in ON_CLEAR:
-        forget()
+    return _build(config, tuple(int(v) for v in retina), as_outputs(outputs), fusion.ENABLED)
 
 
 @lru_cache(maxsize=32)
-def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTracker:
+def _build(config: TrackerConfig, retina: tuple, outputs: frozenset, barriers: bool) -> DRASiWTracker:
     """The :class:`DRASiWTracker` of ``config`` on ``retina (h, w)`` cells computing ``outputs``: the
-    stages' ``init``, ``step`` and ``output`` jit-compiled over its plan (closed over, not traced)."""
+    stages' ``init``, ``step`` and ``output`` jit-compiled over its plan (closed over, not traced).
+    Everything a trace reads is in this key: the config (every setting of the step), the grid, the
+    outputs, and ``barriers``, :data:`jwnn.fusion.ENABLED` (a process-wide switch of the fusion
+    barriers for measuring them, read when the step is traced)."""
     plan = make_plan(config, retina, outputs)
     return DRASiWTracker(config, plan.retina, jax.jit(partial(stages.init, plan)), jax.jit(partial(stages.step, plan)),
                          jax.jit(partial(stages.output, plan)), plan.filt.jittable, outputs,
@@ -102,7 +94,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset) -> DRASiWTr
 
 
 def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
-    """The built tracker for a first box (its retina grid follows from ``config.max_cells``);
+    """The built tracker for a first box (its retina grid follows from ``config.retina.max_cells``);
     ``outputs`` as in :func:`build`."""
     box = as_box(box)
     return build(config, config.retina_for(box[2:]), outputs)
