@@ -61,7 +61,8 @@ def _same(a, b) -> bool:
 
 def _expand(flat: dict, settings: dict) -> dict:
     """``flat`` (every flat setting) with ``settings`` applied: the parts given as objects first (a
-    part's fields, ``recovery=None``: recovery off), then ``dormant``, then the flat names."""
+    part's fields; ``recovery=None``: recovery off, as ``recover=False``), then ``dormant``, then the
+    flat names."""
     flat = dict(flat)
     for part in PARTS:
         obj = settings.get(part)
@@ -69,7 +70,8 @@ def _expand(flat: dict, settings: dict) -> dict:
             continue
         if part == "recovery":
             flat["recover"] = obj is not None
-            obj = obj or Recovery()
+            if obj is None:  # recovery off, as recover=False: its settings are kept (dormant)
+                continue
         elif part == "memory":
             if not isinstance(obj, (TwoClass, Single)):
                 raise TypeError(f"TrackerConfig.memory must be a TwoClass, a Single or a kind "
