@@ -87,7 +87,7 @@ def test_box_cells_and_learn_and_response():
     np.testing.assert_array_equal(grown[2:6, 1:6], True)
     assert grown.sum() == 20
     zero = jnp.zeros((5, locs), jnp.float32)
-    mem = wnn.learn(memory.TwoClass(zero, zero), jnp.asarray(addr), box, margin=1.0, rate=1.0,
+    mem = wnn.learn(memory.Counters(zero, zero), jnp.asarray(addr), box, margin=1.0, rate=1.0,
                     surround_rate=1.0, locations=locs)
     np.testing.assert_allclose(np.asarray(mem.obj), ref_masked_frequencies(addr, want, locs), atol=1e-6)
     np.testing.assert_allclose(np.asarray(mem.sur), ref_masked_frequencies(addr, ~grown, locs), atol=1e-6)
@@ -113,7 +113,7 @@ def test_distinct_object_bits_respond_inside_the_box():
     addr = wnn.cell_addresses(head, wnn.thermometer(jnp.asarray(feats), thr))
     zero = jnp.zeros((addr.shape[0], 16), jnp.float32)
     box = jnp.asarray([5.0, 4.0, 4.0, 4.0])
-    mem = wnn.learn(memory.TwoClass(zero, zero), addr, box, margin=1.0, rate=1.0, surround_rate=1.0, locations=16)
+    mem = wnn.learn(memory.Counters(zero, zero), addr, box, margin=1.0, rate=1.0, surround_rate=1.0, locations=16)
     resp = np.asarray(wnn.response(mem, addr))
     inside = np.asarray(wnn.box_cells(box, m))
     outside = ~np.asarray(wnn.box_cells(box, m, margin=1.0))  # the surroundings it learned

@@ -116,7 +116,7 @@ def test_fixed_point_score_map_matches_numpy_in_every_batch(num, n, side, clip, 
 @given(obj=st.floats(0.0, 1.0), sur=st.floats(0.0, 1.0), eps=st.floats(1e-6, 1.0), clip=st.floats(0.1, 100.0),
        vote=st.sampled_from(["ratio", "hit"]))
 def test_score_bound_bounds_every_score(obj, sur, eps, clip, vote):
-    mem = memory.TwoClass(jnp.full((1, 2), obj, jnp.float32), jnp.full((1, 2), sur, jnp.float32))
+    mem = memory.Counters(jnp.full((1, 2), obj, jnp.float32), jnp.full((1, 2), sur, jnp.float32))
     score = float(memory.score_table(mem, vote, eps=eps, clip=clip)[0, 0])
     assert abs(score) <= memory.score_bound(vote, eps, clip) * (1 + 1e-6)
 

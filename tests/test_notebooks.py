@@ -5,7 +5,8 @@ repository); the real clips are handed over through ``JWNN_CLIPS`` when ../share
 and the notebooks skip their real-clip parts gracefully otherwise. The committed notebooks carry
 no outputs. JAX's persistent compilation cache is pointed at one folder for the whole session
 (unless ``JAX_COMPILATION_CACHE_DIR`` is already set), so a step compiled by one notebook is reused
-by the next.
+by the next. They run in their quick form (``JWNN_NOTEBOOK_QUICK=1``: fewer settings swept and
+fewer frames, every cell the same); ``JWNN_NOTEBOOK_QUICK=0 pytest tests/test_notebooks.py`` runs them in full.
 """
 from __future__ import annotations
 
@@ -49,7 +50,9 @@ def _kernel_ok() -> str | None:
 @pytest.fixture(scope="session")
 def notebook_env():
     """Environment for the kernels: the clips folder and a shared JAX compilation cache."""
-    env = {"JAX_PLATFORMS": os.environ.get("JAX_PLATFORMS", "cpu")}
+    env = {"JAX_PLATFORMS": os.environ.get("JAX_PLATFORMS", "cpu"),
+           # fewer settings and frames through the same cells (JWNN_NOTEBOOK_QUICK=0: the notebooks as a reader runs them)
+           "JWNN_NOTEBOOK_QUICK": os.environ.get("JWNN_NOTEBOOK_QUICK", "1")}
     if CLIPS.is_dir():
         env["JWNN_CLIPS"] = str(CLIPS)
     if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):  # the session's folder (conftest.py), else one of their own

@@ -29,7 +29,9 @@ import jax.numpy as jnp
 VOTES = ("ratio", "hit")
 
 
-class TwoClass(NamedTuple):
+class Counters(NamedTuple):
+    """The two-class memory's counters (the settings of that memory are :class:`jwnn.track.TwoClass`)."""
+
     obj: jax.Array  # [N, 2**n] float32 address frequencies of the object windows
     sur: jax.Array  # [N, 2**n] float32 address frequencies of the surroundings windows
 
@@ -40,9 +42,9 @@ def frequencies(addr, locations: int) -> jax.Array:
     return hot.sum(0, dtype=jnp.int32).astype(jnp.float32) / addr.shape[0]  # (a float mean of it is 100x slower on XLA:CPU)
 
 
-def init(obj_addr, sur_addr, locations: int) -> TwoClass:
+def init(obj_addr, sur_addr, locations: int) -> Counters:
     """A memory trained once: ``obj_addr [K0, N]`` object windows, ``sur_addr [K1, N]`` surroundings."""
-    return TwoClass(frequencies(obj_addr, locations), frequencies(sur_addr, locations))
+    return Counters(frequencies(obj_addr, locations), frequencies(sur_addr, locations))
 
 
 def learn(memory, addr, rate) -> jax.Array:
@@ -50,12 +52,12 @@ def learn(memory, addr, rate) -> jax.Array:
     return (1.0 - rate) * memory + rate * frequencies(addr, memory.shape[-1])
 
 
-def update(mem: TwoClass, obj_addr, sur_addr, rate: float, surround_rate: float) -> TwoClass:
+def update(mem: Counters, obj_addr, sur_addr, rate: float, surround_rate: float) -> Counters:
     """Train the object memory on ``obj_addr [K0, N]`` and the surroundings on ``sur_addr [K1, N]``."""
-    return TwoClass(learn(mem.obj, obj_addr, rate), learn(mem.sur, sur_addr, surround_rate))
+    return Counters(learn(mem.obj, obj_addr, rate), learn(mem.sur, sur_addr, surround_rate))
 
 
-def score_table(mem: TwoClass, vote: str = "ratio", eps: float = 0.01, clip: float = 4.0,
+def score_table(mem: Counters, vote: str = "ratio", eps: float = 0.01, clip: float = 4.0,
                 floor: float = 0.01) -> jax.Array:
     """``[N, 2**n]`` float32 score of every address of every RAM (see the module docstring)."""
     if vote == "ratio":
@@ -103,5 +105,5 @@ def from_fixed(values, scale: float) -> jax.Array:
     return values.astype(jnp.float32) * jnp.float32(1.0 / scale)
 
 
-__all__ = ["TwoClass", "VOTES", "SCORE_FRACTION_BITS", "frequencies", "init", "learn", "update", "score_table",
+__all__ = ["Counters", "VOTES", "SCORE_FRACTION_BITS", "frequencies", "init", "learn", "update", "score_table",
            "score_bound", "score_scale", "fixed_scores", "from_fixed"]

@@ -19,7 +19,7 @@ __all__ = ["TrackerState", "StepOutput", "OPTIONAL_OUTPUTS", "ALL_OUTPUTS", "BOX
 
 class TrackerState(NamedTuple):
     counters: Any  # [N, 2**n] the shared memory of the 441 discriminators (memory="single"), or a
-    #                jwnn.track.memory.TwoClass of two float32 [N, 2**n] memories (memory="two_class")
+    #                jwnn.track.memory.Counters of two float32 [N, 2**n] memories (memory="two_class")
     pos: jax.Array  # [2] float32 (y, x) top-left of the box in frame pixels
     size: jax.Array  # [2] float32 (h, w) box size in pixels (fixed unless scales / aspect probe it)
     frame_hw: jax.Array  # [2] float32 (H, W) of the real frame (frames may be zero-padded in batches)

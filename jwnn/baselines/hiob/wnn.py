@@ -116,7 +116,7 @@ def learn(mem, addr, box_grid, *, margin: float, rate, surround_rate, locations:
     outside = ~box_cells(box_grid, m, margin)
     f_obj = masked_frequencies(addr, inside, locations)
     f_sur = masked_frequencies(addr, outside, locations)
-    return memory.TwoClass((1.0 - rate) * mem.obj + rate * f_obj,
+    return memory.Counters((1.0 - rate) * mem.obj + rate * f_obj,
                            (1.0 - surround_rate) * mem.sur + surround_rate * f_sur)
 
 

@@ -103,7 +103,7 @@ def head_functions(m: int, bits: int, patch: int, n: int, seed: int):
     def first(x, thr, box_grid, margin):
         addr = addresses(x, thr)
         zero = jnp.zeros((addr.shape[0], locs), jnp.float32)
-        return wnn.learn(memory.TwoClass(zero, zero), addr, box_grid, margin=margin, rate=1.0,
+        return wnn.learn(memory.Counters(zero, zero), addr, box_grid, margin=margin, rate=1.0,
                          surround_rate=1.0, locations=locs)
 
     def step(mem, x, thr, eps, clip, scale):
