@@ -29,6 +29,14 @@ def digest(boxes) -> str:
     return hashlib.sha256(np.ascontiguousarray(boxes, np.float32).tobytes()).hexdigest()
 
 
+def same_outputs(a, b):
+    """Every field of two StepOutputs equal bit for bit (None where neither computed it)."""
+    for f, x, y in zip(a._fields, a, b):
+        assert (x is None) == (y is None), f
+        if x is not None:
+            assert np.array_equal(x, y), f
+
+
 def blob_clip(T=12, H=64, W=80, size=12, moves=None, seed=0):
     """A bright textured square on a dark noisy background moving by known integer steps."""
     rng = np.random.default_rng(seed)
