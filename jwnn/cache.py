@@ -2,7 +2,8 @@
 
 The first ``jwnn track`` of a frame size compiles the tracker's chunk (seconds to tens of seconds on
 a CPU); with the cache on, XLA's executables are written to disk and a later process that compiles
-the same program reads them back instead. The ``jwnn`` command turns it on unless given
+the same program reads them back instead (and :mod:`jwnn.programs` keeps the traced programs in its
+``programs/`` subfolder, so they are not traced again either). The ``jwnn`` command turns it on unless given
 ``--no-compile-cache`` (or ``JWNN_NO_COMPILE_CACHE=1``); from Python call :func:`enable` before the
 first compilation. The folder is ``$JWNN_CACHE_DIR``, else ``$XDG_CACHE_HOME/jwnn/xla``, else
 ``~/.cache/jwnn/xla``; deleting it is always safe.

@@ -24,30 +24,39 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jwnn import fusion, timing
+from jwnn import fusion, programs, timing
 from jwnn.errors import FrameError
 from jwnn.track import segment
 from jwnn.track.sampling import FrameOf
 from jwnn.track.stepper import fetch
-from jwnn.track.tracker import DRASiWTracker, StepOutput, build, start
+from jwnn.track.tracker import DRASiWTracker, StepOutput, build, check_start, make_tracker
 
 CHUNK = 32  # frames a compiled call steps (the last chunk of a clip stops early)
 
 _EXECUTABLES: dict = {}
+_SETUPS: dict = {}  # the first frame's programs (init, output), apart: a batch of clips must not evict the chunks
 
 
-def cached(key, make):
-    """``(make(), compile seconds)``, kept under ``key`` and :data:`jwnn.fusion.ENABLED` (read when
-    the executable is traced; the 16 latest; 0 s when cached)."""
+def cached(key, make, kept: dict = _EXECUTABLES):
+    """``(make(), compile seconds)``, kept in ``kept`` under ``key`` and :data:`jwnn.fusion.ENABLED`
+    (read when the executable is traced; the 16 latest; 0 s when cached)."""
     key = (*key, fusion.ENABLED)
-    if key in _EXECUTABLES:
-        return _EXECUTABLES[key], 0.0
+    if key in kept:
+        return kept[key], 0.0
     t0 = timing.now()
     made = make()
-    if len(_EXECUTABLES) >= 16:
-        _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
-    _EXECUTABLES[key] = made
+    if len(kept) >= 16:
+        kept.pop(next(iter(kept)))
+    kept[key] = made
     return made, timing.now() - t0
+
+
+def setup(name: str, trk: DRASiWTracker, *args):
+    """``trk.<name>(*args)`` (``init`` or ``output``) through a stored program (:mod:`jwnn.programs`)."""
+    shapes = tuple((np.shape(a), str(np.asarray(a).dtype)) for a in jax.tree.leaves(args))
+    exe, _ = cached((name, trk, shapes, jax.tree.structure(args)),
+                    lambda: programs.compile(getattr(trk, name), args, (name, trk.key())), _SETUPS)
+    return exe(*args)
 
 
 def compiled() -> tuple:
@@ -120,7 +129,7 @@ def tracker_chunk(trk: DRASiWTracker, state, chunk: int, frame_shape: tuple):
 
     spec = _chunk_spec(chunk, tuple(frame_shape))
     return cached(("track", trk, chunk, spec.shape),
-                  lambda: jax.jit(run).lower(state, spec, jnp.int32(0)).compile())
+                  lambda: programs.compile(run, (state, spec, jnp.int32(0)), ("track", trk.key(), chunk)))
 
 
 def batched_chunk(trk: DRASiWTracker, states, chunk: int, frame_shape: tuple, batch: int):
@@ -135,7 +144,7 @@ def batched_chunk(trk: DRASiWTracker, states, chunk: int, frame_shape: tuple, ba
 
     spec = _chunk_spec(chunk, tuple(frame_shape), batch)
     return cached(("batch", trk, chunk, spec.shape),
-                  lambda: jax.jit(run).lower(states, spec, jnp.int32(0)).compile())
+                  lambda: programs.compile(run, (states, spec, jnp.int32(0)), ("batch", trk.key(), chunk, batch)))
 
 
 def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chunk: int, frame_shape: tuple):
@@ -154,7 +163,8 @@ def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chu
     boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
     learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
     return cached(("segment", cells, float(threshold), settings, chunk, spec.shape, jax.tree.structure(model)),
-                  lambda: jax.jit(run).lower(model, spec, frame_hw, boxes, learned, jnp.int32(0)).compile())
+                  lambda: programs.compile(run, (model, spec, frame_hw, boxes, learned, jnp.int32(0)),
+                                           ("segment", cells, float(threshold), repr(settings), chunk)))
 
 
 # ----------------------------------------------------------------------------- the host side
@@ -352,11 +362,13 @@ def rollout(config, frames, box, outputs=None, *, grid=None, frame_hw=None, chun
     t0 = timing.now()  # the set-up: frame 0 read, the tracker built, initialised and compiled
     first_frame = source.block(0, 1)[0]
     if grid is None:
-        trk, state = start(config, first_frame, box, outputs)
+        first_frame, box = check_start(first_frame, box)
+        trk = make_tracker(config, box, outputs)
     else:
         trk = build(config, tuple(grid), outputs)
-        state = trk.init(first_frame, np.asarray(box, np.float32), frame_hw)
-    first = fetch(trk.output(state))
+    box = np.asarray(box, np.float32)
+    state = setup("init", trk, first_frame, box) if frame_hw is None else setup("init", trk, first_frame, box, frame_hw)
+    first = fetch(setup("output", trk, state))
     n = source.length - 1
     if streams is None:
         streams = usable_cores() >= 2 and n > chunk

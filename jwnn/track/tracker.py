@@ -53,7 +53,7 @@ from jwnn.track.sampling import sample_region
 
 __all__ = ["TrackerState", "StepOutput", "DRASiWTracker", "OPTIONAL_OUTPUTS", "ALL_OUTPUTS", "BOX_ONLY",
            "EVAL_OUTPUTS", "as_outputs", "mask_shape", "Probe", "probes_for", "colour_extent", "sample_region",
-           "build", "make_tracker", "start"]
+           "build", "check_start", "make_tracker", "start"]
 
 
 class DRASiWTracker(NamedTuple):
@@ -68,6 +68,11 @@ class DRASiWTracker(NamedTuple):
     outputs: frozenset = ALL_OUTPUTS  # the optional StepOutput fields its step computes
     batch_step: Callable | None = None  # batch_step(states, frames): ``step`` over a leading clip axis
     seg_cells: int = 0  # the pixel-colour segmenter's grid when its step makes the mask (0: no segmenter)
+    barriers: bool = True  # jwnn.fusion.ENABLED when it was built
+
+    def key(self) -> tuple:
+        """What its traces read, the same in every process (:func:`jwnn.programs.compile`'s key)."""
+        return ("drasiw", repr(self.config), self.retina, tuple(sorted(self.outputs)), self.barriers)
 
 
 def build(config: TrackerConfig, retina: tuple, outputs=None) -> DRASiWTracker:
@@ -90,7 +95,7 @@ def _build(config: TrackerConfig, retina: tuple, outputs: frozenset, barriers: b
     plan = make_plan(config, retina, outputs)
     return DRASiWTracker(config, plan.retina, jax.jit(partial(stages.init, plan)), jax.jit(partial(stages.step, plan)),
                          jax.jit(partial(stages.output, plan)), plan.filt.jittable, outputs,
-                         jax.jit(partial(stages.batch_step, plan)), plan.seg_cells)
+                         jax.jit(partial(stages.batch_step, plan)), plan.seg_cells, barriers)
 
 
 def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
@@ -100,10 +105,16 @@ def make_tracker(config: TrackerConfig, box, outputs=None) -> DRASiWTracker:
     return build(config, config.retina_for(box[2:]), outputs)
 
 
-def start(config: TrackerConfig, frame, box, outputs=None):
-    """Validate the first frame and box, build the tracker and return ``(tracker, state)``."""
+def check_start(frame, box) -> tuple:
+    """The first frame and box, checked (a clear error naming what is wrong): ``(frame, box)``."""
     frame = check_frame(frame)
     box = as_box(box)
     check_box_in_frame(box, frame.shape)
+    return frame, box
+
+
+def start(config: TrackerConfig, frame, box, outputs=None):
+    """Validate the first frame and box, build the tracker and return ``(tracker, state)``."""
+    frame, box = check_start(frame, box)
     trk = make_tracker(config, box, outputs)
     return trk, trk.init(frame, box)
