@@ -53,7 +53,7 @@ def _scan_ms(config, clip, name: str) -> float:
     """ms a frame of the whole in-memory ``clip`` through the compiled rollout, with or without the mask."""
     from jwnn.track import track
 
-    return 1e3 / track(clip, config, progress=False, outputs=MASK_OUTPUTS[name], path="scan").fps
+    return 1e3 / track(clip, config, progress=False, outputs=MASK_OUTPUTS[name], path="rollout").fps
 
 
 def _medians(t: dict, kinds) -> dict:

@@ -52,7 +52,7 @@ class Timing(NamedTuple):
     step_seconds: float  # time spent stepping frames 1..T-1 (compile and decode excluded)
     compile_seconds: float = 0.0  # building, initialising and compiling (before the first step)
     decode_seconds: float = 0.0  # reading / decoding frames 1..T-1 (frame 0 is part of the set-up)
-    path: str = "host"  # "host": one step call a frame; "scan": the compiled rollout (chunks of frames); "batch": lanes
+    path: str = "host"  # "host": one step call a frame; "rollout": the compiled rollout (chunks of frames); "batch": lanes
     clips: int = 1  # clips of ``frames`` frames each stepped together (a batch)
 
     @property

@@ -21,7 +21,7 @@ def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
     batch = track_batch(clips, cfg, threads=2)  # each clip its own rollout, two at a time
     for a, b in zip(alone, batch):
         same_outputs(a.outputs, b.outputs)
-    assert batch[0].path == "scan" and np.isfinite(batch[0].fps)
+    assert batch[0].path == "rollout" and np.isfinite(batch[0].fps)
 
 
 @pytest.mark.slow

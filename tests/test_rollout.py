@@ -23,11 +23,11 @@ from helpers import DEFAULT_SMALL, GOLDEN, PAPER_SMALL, blob_clip, digest, same_
 def test_rollout_gives_the_host_loops_outputs_bit_for_bit(cfg):
     clip = blob_clip(T=10, seed=5)
     host = track(clip, cfg, progress=False, path="host")
-    scan = track(clip, cfg, progress=False, path="scan")
-    assert host.path == "host" and scan.path == "scan"
+    scan = track(clip, cfg, progress=False, path="rollout")
+    assert host.path == "host" and scan.path == "rollout"
     same_outputs(host.outputs, scan.outputs)
     auto = track(clip, cfg, progress=False, keep_images=False)
-    assert auto.path == "scan" and np.array_equal(auto.boxes, host.boxes)
+    assert auto.path == "rollout" and np.array_equal(auto.boxes, host.boxes)
     assert auto.outputs.mental is None and auto.outputs.retina is None  # not computed: None, no [T, 0]
 
 
@@ -42,7 +42,7 @@ def test_a_clip_read_from_files_takes_the_rollout_with_the_same_outputs(tmp_path
     assert not isinstance(lazy.frames, np.ndarray)
     memory = track(clip, TrackerConfig(), progress=False)
     files = track(lazy, TrackerConfig(), progress=False)
-    assert files.path == "scan" and files.timing.decode_seconds >= 0
+    assert files.path == "rollout" and files.timing.decode_seconds >= 0
     same_outputs(memory.outputs, files.outputs)
     small = rollout(TrackerConfig(), clip.frames, clip.first_box, chunk=4)
     same_outputs(memory.outputs, small.outputs)
@@ -129,14 +129,14 @@ def test_rollout_and_host_read_the_same_pixels_on_a_real_clip(shared_clips):
     parted by 300 px."""
     clip = load_clip(shared_clips / "davis_parkour").subclip(0, 24)
     host = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="host")
-    scan = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="scan")
+    scan = track(clip, TrackerConfig.paper(), progress=False, keep_images=False, path="rollout")
     assert np.array_equal(host.boxes, scan.boxes)
 
 
 @pytest.mark.slow
 def test_rollout_reproduces_the_paper_golden_on_the_dough_clip():
     res = track(make_dough_clip(seed=0, n_frames=80), TrackerConfig.paper(), progress=False, keep_images=False)
-    assert res.path == "scan" and digest(res.boxes) == GOLDEN["dough"]
+    assert res.path == "rollout" and digest(res.boxes) == GOLDEN["dough"]
 
 
 def test_batch_and_rollout_refuse_what_they_cannot_take():
@@ -144,7 +144,7 @@ def test_batch_and_rollout_refuse_what_they_cannot_take():
     with pytest.raises(ValueError, match="one frame size and length"):
         track_batch(clips, PAPER_SMALL)
     with pytest.raises(ValueError, match="jittable filter"):
-        track(clips[0], TrackerConfig.paper(filter="grabcut"), path="scan")
+        track(clips[0], TrackerConfig.paper(filter="grabcut"), path="rollout")
     with pytest.raises(ValueError, match="one retina grid"):
         rollout_batch(PAPER_SMALL, np.zeros((2, 3, 64, 80, 3), np.uint8), [[10, 10, 12, 12], [10, 10, 12, 30]])
     with pytest.raises(ValueError, match=r"uint8 RGB frames \[T, H, W, 3\]; got float32"):
@@ -183,7 +183,7 @@ def test_the_rollouts_timing_adds_up_to_its_wall_time():
     res = track(clip, PAPER_SMALL, progress=False)
     wall = timing.now() - t0
     t = res.timing
-    assert t.path == "scan" and t.frames == 40 and t.stepped == 39
+    assert t.path == "rollout" and t.frames == 40 and t.stepped == 39
     assert t.step_seconds > 0 and t.decode_seconds >= 0 and t.compile_seconds >= 0
     assert t.step_seconds + t.decode_seconds + t.compile_seconds <= wall
     assert res.fps == pytest.approx(39 / t.step_seconds)

@@ -97,7 +97,7 @@ def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py
 @given(seed=st.integers(0, 10_000), t=st.integers(0, 3), s=st.integers(1, 3), py=st.floats(-20, 40),
        px=st.floats(-20, 50), cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
 def test_frame_of_a_clip_reads_the_pixels_of_that_frame(seed, t, s, py, px, cy, cx):
-    """The scan path's in-place frame (FrameOf: frame t of the clip, never sliced out) reads exactly
+    """The rollout's in-place frame (FrameOf: frame t of the clip, never sliced out) reads exactly
     the pixels of frames[t], in the clamped border rows and columns too."""
     frames = np.random.default_rng(seed).integers(0, 256, size=(4, 37, 45, 3)).astype(np.uint8)
     args = (jnp.asarray([py, px], jnp.float32), jnp.asarray([cy, cx], jnp.float32), jnp.array([37.0, 45.0]),

@@ -1,5 +1,5 @@
-"""The DRASiW tracker: config (and its parts), pure init/step, policies, the driver (host loop or whole-clip
-scan) and a whole-clip runner."""
+"""The DRASiW tracker: config (and its parts), pure init/step, policies, the driver (host loop or the
+compiled rollout) and a whole-clip runner."""
 from jwnn.track.config import TrackerConfig
 from jwnn.track.parts import Encoder, Mask, Recovery, Retina, Search, Single, TwoClass
 from jwnn.track.run import TrackResult, summarize, track, track_batch

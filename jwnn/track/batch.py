@@ -79,7 +79,7 @@ def _concurrent(trk, frames, boxes, hw, threads: int, chunk: int) -> RolloutRun:
     step_s = timing.now() - t0
     per_clip = [join_first(first, r.outputs) for first, r in zip(firsts, runs)]
     last = jax.tree.map(lambda *xs: jnp.stack(xs), *[r.state for r in runs])
-    return RolloutRun(stack_outputs(per_clip), last, timing.Timing(T, step_s, compile_s, decode_s, "scan", B),
+    return RolloutRun(stack_outputs(per_clip), last, timing.Timing(T, step_s, compile_s, decode_s, "rollout", B),
                       trk.retina, None)
 
 
@@ -91,7 +91,7 @@ def _vinit(trk):
 
 def _in_lanes(trk, frames, boxes, hw, L: int, chunk: int) -> RolloutRun:
     B, T = frames.shape[:2]
-    per_clip, total, states = [], timing.Timing(T, 0.0, 0.0, 0.0, "scan", 0), None
+    per_clip, total, states = [], timing.Timing(T, 0.0, 0.0, 0.0, "rollout", 0), None
     for a in range(0, B, L):
         idx = list(range(a, min(a + L, B)))
         real = len(idx)

@@ -382,5 +382,5 @@ def rollout(config, frames, box, outputs=None, *, grid=None, frame_hw=None, chun
     read = lambda start: read_chunk(source, start, chunk)
     r = roll(trk_run, state, read, n, chunk, source.shape, segmenter, progress)
     outs = join_first(first, r.outputs)
-    t = timing.Timing(1 + r.frames, r.step_seconds, setup_s + r.compile_seconds, r.decode_seconds, "scan")
+    t = timing.Timing(1 + r.frames, r.step_seconds, setup_s + r.compile_seconds, r.decode_seconds, "rollout")
     return RolloutRun(outs, r.state, t, trk.retina, r.failure)

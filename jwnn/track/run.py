@@ -39,7 +39,7 @@ class TrackResult(NamedTuple):
 
     @property
     def path(self) -> str:
-        """``"scan"`` (the compiled rollout) or ``"host"`` (a step call a frame)."""
+        """``"rollout"`` (the compiled rollout) or ``"host"`` (a step call a frame)."""
         return self.timing.path
 
     @property
@@ -76,11 +76,11 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
           outputs=None, path: str = "auto") -> TrackResult:
     """Track ``clip`` from its first box. Frame 0's output is the given box and the first memory.
 
-    ``path``: ``"scan"`` runs frames 1..T-1 through the compiled rollout (:mod:`jwnn.track.rollout`:
+    ``path``: ``"rollout"`` runs frames 1..T-1 through the compiled rollout (:mod:`jwnn.track.rollout`:
     chunks of frames a compiled call, decoded a chunk ahead, from memory or lazily from files);
     ``"host"`` steps a frame at a time (:class:`~jwnn.track.stepper.Stepper`); ``"auto"`` (default)
     takes the rollout whenever the filter is jittable (GrabCut runs on the host). Both give the same
-    outputs bit for bit.
+    outputs bit for bit. (``"scan"``, its old name, is taken as ``"rollout"``.)
 
     A frame after frame 0 that cannot be read (:class:`~jwnn.errors.FrameError`) ends the track
     there: the result holds the frames before it and ``failure = {"frame": i, "error": ...}``.
@@ -90,10 +90,11 @@ def track(clip: Clip, config: TrackerConfig | None = None, progress: bool = True
     """
     config = config or TrackerConfig()
     want = outputs_for(keep_images, outputs)
-    if path not in ("auto", "scan", "host"):
-        raise ValueError(f"path must be 'auto', 'scan' or 'host'; got {path!r}")
+    path = "rollout" if path == "scan" else path
+    if path not in ("auto", "rollout", "host"):
+        raise ValueError(f"path must be 'auto', 'rollout' or 'host'; got {path!r}")
     jittable = config.make_filter().jittable
-    if path == "scan" and not jittable:
+    if path == "rollout" and not jittable:
         raise ValueError(f"clip {clip.name!r}: the compiled rollout needs a jittable filter (GrabCut runs on "
                          "the host); use path='host' or 'auto'")
     bar = tqdm(total=len(clip) - 1, desc=f"drasiw {clip.name}", unit="frame", disable=not progress, leave=False)

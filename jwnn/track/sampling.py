@@ -15,11 +15,11 @@ __all__ = ["FrameOf", "sample_pixels", "sample_reads", "sample_region"]
 
 
 class FrameOf(NamedTuple):
-    """Frame ``t`` of the frames ``[T, H, W, 3]``, read in place: what the scan path
-    (:mod:`jwnn.track.rollout`) gives the step instead of ``frames[t]``. The step hands its frame to
+    """Frame ``t`` of the frames ``[T, H, W, 3]``, read in place: what the compiled
+    rollout (:mod:`jwnn.track.rollout`) gives the step instead of ``frames[t]``. The step hands its frame to
     ``lax.cond`` branches (the lost-target scan, the segmenter's update), and a conditional's operands
     are buffers: a sliced frame was copied whole every frame (1.2 MB at 480 x 854; 0.09 ms in a
-    scan of a cond alone), the clip itself is not. In the default's scan on real DAVIS clips that
+    lax.scan of a cond alone), the clip itself is not. In the default's rollout on real DAVIS clips that
     gained about 2 % (the copy had also brought the frame into the cache for the reads after it).
     The reads are :func:`sample_pixels`'s, the same pixels as from ``frames[t]``."""
 
