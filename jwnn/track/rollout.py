@@ -123,13 +123,13 @@ def tracker_chunk(trk: DRASiWTracker, state, chunk: int, frame_shape: tuple):
     StepOutput [C, ...])``, the step over the chunk's first ``count`` frames (cached per tracker,
     chunk length and frame shape)."""
 
-    def run(s, fs, count):
+    def program(s, fs, count):
         out_shape = jax.eval_shape(lambda st: trk.step(st, FrameOf(fs, jnp.int32(0)))[1], s)
         return ranged(lambda st, t: trk.step(st, FrameOf(fs, t)), count, 0, chunk, s, out_shape)
 
     spec = _chunk_spec(chunk, tuple(frame_shape))
     return cached(("track", trk, chunk, spec.shape),
-                  lambda: programs.compile(run, (state, spec, jnp.int32(0)), ("track", trk.key(), chunk)))
+                  lambda: programs.compile(program, (state, spec, jnp.int32(0)), ("track", trk.key(), chunk)))
 
 
 def batched_chunk(trk: DRASiWTracker, states, chunk: int, frame_shape: tuple, batch: int):
@@ -137,14 +137,14 @@ def batched_chunk(trk: DRASiWTracker, states, chunk: int, frame_shape: tuple, ba
     count) -> (states, StepOutput [C, B, ...])`` through the tracker's ``batch_step`` (the lost
     target's tile search runs only on frames where some clip is lost)."""
 
-    def run(s, fs, count):
+    def program(s, fs, count):
         at = lambda t: FrameOf(fs, jnp.full(batch, t, jnp.int32))
         out_shape = jax.eval_shape(lambda st: trk.batch_step(st, at(0))[1], s)
         return ranged(lambda st, t: trk.batch_step(st, at(t)), count, 0, chunk, s, out_shape)
 
     spec = _chunk_spec(chunk, tuple(frame_shape), batch)
     return cached(("batch", trk, chunk, spec.shape),
-                  lambda: programs.compile(run, (states, spec, jnp.int32(0)), ("batch", trk.key(), chunk, batch)))
+                  lambda: programs.compile(program, (states, spec, jnp.int32(0)), ("batch", trk.key(), chunk, batch)))
 
 
 def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chunk: int, frame_shape: tuple):
@@ -153,7 +153,7 @@ def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chu
     over the tracker's boxes (:func:`jwnn.track.segment.step`; ``settings``: the config's
     :class:`~jwnn.track.parts.Mask`)."""
 
-    def run(m, fs, hw, boxes, learned, count):
+    def program(m, fs, hw, boxes, learned, count):
         def body(mm, t):
             mask, mm = segment.step(mm, FrameOf(fs, t), boxes[t], hw, cells, threshold, learned[t], settings)
             return mm, mask
@@ -163,7 +163,7 @@ def segmenter_chunk(cells: int, threshold: float, settings, model, frame_hw, chu
     boxes = jax.ShapeDtypeStruct((chunk, 4), jnp.float32)
     learned = jax.ShapeDtypeStruct((chunk,), jnp.bool_)
     return cached(("segment", cells, float(threshold), settings, chunk, spec.shape, jax.tree.structure(model)),
-                  lambda: programs.compile(run, (model, spec, frame_hw, boxes, learned, jnp.int32(0)),
+                  lambda: programs.compile(program, (model, spec, frame_hw, boxes, learned, jnp.int32(0)),
                                            ("segment", cells, float(threshold), repr(settings), chunk)))
 
 
