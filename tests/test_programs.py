@@ -88,6 +88,8 @@ def test_the_rollout_from_stored_programs_equals_the_rollout_traced(store):
     from jwnn.track import rollout as rollout_module
 
     clip = blob_clip(T=7, seed=5)
+    rollout_module._EXECUTABLES.clear()  # another test in this process may have compiled them already
+    rollout_module._SETUPS.clear()
     first = rollout(DEFAULT_SMALL, clip.frames, clip.first_box, chunk=4, streams=False)
     assert len(list(store.glob("*.program"))) >= 3  # init, output, chunk
     rollout_module._EXECUTABLES.clear()
