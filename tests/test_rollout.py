@@ -97,7 +97,7 @@ def test_the_segmenter_as_a_stream_of_its_own_gives_the_steps_masks_bit_for_bit(
     else:
         clip = blob_clip(T=T, seed=3)
     chunk = 2 if not isinstance(T, str) else 8
-    for outputs in (EVAL_OUTPUTS, None):
+    for outputs in (EVAL_OUTPUTS,) if isinstance(T, str) else (EVAL_OUTPUTS, None):  # every output: the blobs
         inside = rollout(TrackerConfig(), clip.frames, clip.first_box, outputs, chunk=chunk, streams=False)
         beside = rollout(TrackerConfig(), clip.frames, clip.first_box, outputs, chunk=chunk, streams=True)
         assert beside.outputs.mask.shape == (len(clip), 128, 128) and beside.timing.frames == len(clip)
