@@ -26,7 +26,7 @@ import numpy as np
 
 from jwnn import atomic, cache
 
-__all__ = ["Program", "compile", "folder", "source_digest"]
+__all__ = ["Program", "compile", "folder", "signature", "source_digest"]
 
 FORMAT = 1  # bump when what a stored file holds changes
 
@@ -50,6 +50,13 @@ def folder() -> Path | None:
 
 def _spec(x):
     return jax.ShapeDtypeStruct(np.shape(x), jax.dtypes.canonicalize_dtype(x.dtype))
+
+
+def signature(args) -> tuple:
+    """``(tree, specs)`` of ``args``: what a compiled program is specialised to (hashable; nothing is
+    copied from the device)."""
+    leaves, tree = jax.tree.flatten(args)
+    return tree, tuple(_spec(x) for x in leaves)
 
 
 def _digest(key, in_tree, specs) -> str:
@@ -91,8 +98,7 @@ def compile(fn: Callable, args: tuple, key) -> Callable:
     store = folder()
     if store is None:
         return jax.jit(fn).lower(*args).compile()
-    leaves, in_tree = jax.tree.flatten(args)
-    specs = [_spec(x) for x in leaves]
+    in_tree, specs = signature(args)
     path = store / f"{_digest(key, in_tree, specs)}.program"
     loaded = _load(path) if path.is_file() else None
     if loaded is None:

@@ -53,8 +53,7 @@ def cached(key, make, kept: dict = _EXECUTABLES):
 
 def setup(name: str, trk: DRASiWTracker, *args):
     """``trk.<name>(*args)`` (``init`` or ``output``) through a stored program (:mod:`jwnn.programs`)."""
-    shapes = tuple((np.shape(a), str(np.asarray(a).dtype)) for a in jax.tree.leaves(args))
-    exe, _ = cached((name, trk, shapes, jax.tree.structure(args)),
+    exe, _ = cached((name, trk, programs.signature(args)),
                     lambda: programs.compile(getattr(trk, name), args, (name, trk.key())), _SETUPS)
     return exe(*args)
 
@@ -367,7 +366,7 @@ def rollout(config, frames, box, outputs=None, *, grid=None, frame_hw=None, chun
     else:
         trk = build(config, tuple(grid), outputs)
     box = np.asarray(box, np.float32)
-    state = setup("init", trk, first_frame, box) if frame_hw is None else setup("init", trk, first_frame, box, frame_hw)
+    state = setup("init", trk, first_frame, box, frame_hw)  # None: an empty subtree, the frame's own size
     first = fetch(setup("output", trk, state))
     n = source.length - 1
     if streams is None:
