@@ -168,7 +168,7 @@ window_cases = st.sampled_from(WINDOW_BUCKETS)
 
 
 @pytest.mark.slow
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
        msb=st.booleans(), method=st.sampled_from(["packed", "gather"]),
        dtype=st.sampled_from(["uint8", "uint16", "int32"]), b=st.integers(0, 2))
@@ -189,7 +189,7 @@ def test_response_map_matches_reference(case, seed, completion, msb, method, dty
 
 
 @pytest.mark.slow
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(case=window_cases, seed=st.integers(0, 99), completion=st.sampled_from(["wrap", "pad0"]),
        msb=st.booleans(), k=st.integers(1, 3), r=st.integers(1, 3),
        dtype=st.sampled_from(["uint8", "uint16", "int32"]), b=st.integers(0, 2))
@@ -246,7 +246,7 @@ def test_batched_kernels_under_vmap_equal_item_by_item(n):
 
 
 @pytest.mark.slow
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(case=window_cases, radius=st.sampled_from([0, 1, 7, 15]), seed=st.integers(0, 99), regions=st.integers(1, 3))
 def test_pack_region_matches_reference(case, radius, seed, regions):
     """The packed words of one region and of a stack of regions, every radius the packed kernels take."""

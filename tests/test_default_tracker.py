@@ -1,7 +1,6 @@
 """The default tracker end to end, and the papers' tracker kept bit for bit as the ``paper`` preset:
 golden boxes of the previous code, a textured target that grows 2x and shrinks back, a target hidden
 behind nothing for 10 frames and shown again elsewhere, compile once, vmap, masks."""
-import jax
 import numpy as np
 import pytest
 
@@ -63,19 +62,14 @@ def test_default_reacquires_a_target_shown_again_elsewhere():
 
 
 @pytest.mark.slow
-def test_default_compiles_once_and_vmaps_over_clips():
+def test_default_compiles_once_over_a_clip():
     clip = grow_clip(T=8)
     cfg = TrackerConfig()
     trk, state = start(cfg, clip.frame(0), clip.first_box)
     before = trk.step._cache_size()  # the built tracker is shared with other tests' clips (other frame sizes)
     for i in range(1, len(clip)):
         state, out = trk.step(state, clip.frame(i))
-    assert trk.step._cache_size() <= before + 1
-    two = jax.tree.map(lambda a: np.stack([a, a]), trk.init(clip.frame(0), clip.first_box))
-    frames = np.stack([clip.frame(1), clip.frame(1)])
-    s2, o2 = jax.vmap(trk.step)(two, frames)
-    s1, o1 = trk.step(trk.init(clip.frame(0), clip.first_box), clip.frame(1))
-    assert np.allclose(o2.box[0], o1.box) and np.allclose(o2.box[1], o1.box)
+    assert trk.step._cache_size() <= before + 1  # (the default vmapped: tests/test_batch.py, 16 lanes)
 
 
 @pytest.mark.slow

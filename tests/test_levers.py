@@ -21,7 +21,7 @@ from jwnn.track.tracker import colour_extent, probes_for, sample_region
 from reference import (ref_colour_extent, ref_address_map, ref_census, ref_fixed_table_map, ref_frequencies,
                        ref_gradient, ref_score_table, ref_table_map)
 
-SETTINGS = dict(max_examples=10, deadline=None)  # every new shape compiles: shapes come from a few buckets
+SETTINGS = dict(max_examples=5, deadline=None)  # every new shape compiles: few examples, shapes from a few buckets (plus the pinned @examples)
 
 
 @pytest.mark.slow

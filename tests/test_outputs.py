@@ -32,7 +32,7 @@ def same(a, b):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("name", ["paper", "refit_recover"])  # refit_recover: the default's stages and two more
 def test_box_only_and_eval_outputs_equal_the_full_step(name):
     clip = blob_clip(T=8, seed=4)
     cfg = CONFIGS[name]

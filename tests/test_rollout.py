@@ -18,8 +18,8 @@ from helpers import DEFAULT_SMALL, GOLDEN, PAPER_SMALL, blob_clip, digest, same_
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL, TrackerConfig.paper(), TrackerConfig()],
-                         ids=["paper-small", "default-small", "paper", "default"])
+@pytest.mark.parametrize("cfg", [PAPER_SMALL, TrackerConfig.paper(), TrackerConfig()],
+                         ids=["paper-small", "paper", "default"])  # (DEFAULT_SMALL: tests/test_batch.py)
 def test_rollout_gives_the_host_loops_outputs_bit_for_bit(cfg):
     clip = blob_clip(T=10, seed=5)
     host = track(clip, cfg, progress=False, path="host")

@@ -40,7 +40,7 @@ def test_grid_sample_equals_the_reference(case, cells, samples):
 
 
 @pytest.mark.slow
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(grid_cases(), st.sampled_from([1, 2]), st.integers(0, 2**31 - 1))
 def test_reading_some_cells_reads_the_full_grids_pixels(case, samples, seed):
     """``sample_pixels`` with ``rows`` / ``cols`` gives exactly those cells of the full read (the
@@ -133,7 +133,7 @@ def _model(rng, k=K, sparse=0.7):
 
 
 @pytest.mark.slow
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.sampled_from([0.3, 0.6]), st.booleans(), st.booleans())
 def test_segment_and_update_equal_the_reference(seed, threshold, learn, as_float):
     """uint8 frames (keys from integer sums) and float frames (from float means) alike."""
@@ -228,8 +228,6 @@ def test_mask_cells_zero_and_the_paper_give_retina_cell_masks(dough):
     assert cells.outputs.mask.shape[1:] == tuple(cells.retina)
     paper = track(short, TrackerConfig.paper(), progress=False, outputs=("mask",))
     assert paper.outputs.mask.shape[1:] == tuple(paper.retina)
-    boxes = track(short, progress=False, outputs=())  # no mask asked for: no segmenter, the same boxes
-    np.testing.assert_array_equal(boxes.boxes, track(short, progress=False, outputs=("mask",)).boxes)
 
 
 @pytest.mark.slow

@@ -45,13 +45,14 @@ def test_a_variant_moves_the_masks_not_the_boxes():
 @pytest.mark.slow
 def test_run_scores_and_times_each_variant():
     dough = make_dough_clip(seed=0, n_frames=24, size=(160, 120), dough_size=40)
-    out = ss.run([], ["", "mask_update_stride=4"], dough, rounds=1, config=TrackerConfig(mask_cells=32))  # dough alone
-    assert [r["variant"] for r in out["rows"]] == ["defaults", "mask_update_stride=4"]
+    variant = "mask_ring_samples=1, mask_update_stride=1"  # the test above's: its compiled step is reused
+    out = ss.run([], ["", variant], dough, rounds=1, config=TrackerConfig(mask_cells=32))  # dough alone
+    assert [r["variant"] for r in out["rows"]] == ["defaults", variant]
     first = out["rows"][0]
     assert first["learning_ratio"] == 1.0 and first["not_learning_ratio"] == 1.0 and first["learning_us"] > 0
     assert np.isnan(first["j_mean"]) and 0.0 <= first["dough_j"] <= 1.0  # no DAVIS clips given
     assert out["defaults"]["mask_update_stride"] == 2
-    assert "| mask_update_stride=4 |" in ss.markdown(out)
+    assert f"| {variant} |" in ss.markdown(out)
 
 
 def test_main_refuses_a_bad_variant_before_tracking():

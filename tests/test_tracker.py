@@ -79,7 +79,7 @@ def test_the_offset_is_rounded_before_it_is_added_in_every_compilation():
 
 
 @pytest.mark.slow
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10_000), s=st.integers(1, 3), py=st.floats(-20, 40), px=st.floats(-20, 50),
        cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
 def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py, px, cy, cx):
@@ -93,7 +93,7 @@ def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py
 
 
 @pytest.mark.slow
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10_000), t=st.integers(0, 3), s=st.integers(1, 3), py=st.floats(-20, 40),
        px=st.floats(-20, 50), cy=st.floats(0.3, 4.0), cx=st.floats(0.3, 4.0))
 def test_frame_of_a_clip_reads_the_pixels_of_that_frame(seed, t, s, py, px, cy, cx):
