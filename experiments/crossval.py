@@ -8,7 +8,7 @@ the 31 shared clips with ``jwnn track``'s settings. For each of the four fixed f
 and scored on the held-out fold; the headline is the mean AUC over the 31 clips, each clip scored
 by the pick made without it. A lever becomes the default only when it raises that held-out mean by
 more than the noise band (noise.md: about 0.02). Writes ``crossval.md`` / ``crossval.json``; runs
-resume from ``runs/levers`` (the harness's store).
+resume from ``runs/crossval`` (the harness's store).
 """
 from __future__ import annotations
 
@@ -48,9 +48,8 @@ def candidates(d: TrackerConfig) -> dict[str, TrackerConfig]:
     # issue 34's reach levers: a constant-velocity prior, one coarse probe over a wider area
     out["velocity=0.5"] = d.replace(velocity=0.5)
     out["coarse=3"] = d.replace(coarse=3)
-    # the loss test (diagnosis.md: it calls about half the frames lost, and a lost target learns nothing)
-    out["lost_threshold=0"] = d.replace(lost_threshold=0.0)
-    out["recover=False"] = d.replace(recover=False)
+    # the loss test (diagnosis.md: the memory of 7 of the 13 failing clips froze: best / reference < lost_threshold)
+    out["confidence=prominence"] = d.replace(confidence="prominence")
     return out
 
 
@@ -112,7 +111,10 @@ def main(argv=None):
         if unknown:
             raise SystemExit(f"--only: no candidate {unknown}; known: {sorted(cands)}")
         cands = {n: c for n, c in cands.items() if n == "default" or n in args.only}
-    results = run_configs(cands, args.clips, dough=False, progress=not args.quiet)
+    # the boxes and MI centres only (the masks change neither); a store of its own, so the ablation's
+    # records (fps with every output) are not these
+    results = run_configs(cands, args.clips, cache=REPO / "runs" / "crossval", dough=False,
+                          progress=not args.quiet, outputs=("mi_centre",))
     picked = fold_picks(results)
     md = markdown(results, picked)
     args.out.mkdir(parents=True, exist_ok=True)

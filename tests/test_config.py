@@ -140,7 +140,7 @@ def test_each_part_checks_its_own_fields_by_their_flat_names():
 def test_the_later_settings_are_written_only_off_their_defaults():
     assert set(NEW) == {"fit_step", "fit_floor", "fit_pad", "fit_contrast", "mask_bins", "mask_rgb_levels",
                         "mask_lut_bits", "mask_ring", "mask_rate", "mask_min_share", "mask_samples",
-                        "mask_ring_cells", "mask_ring_samples", "mask_update_stride"}
+                        "mask_ring_cells", "mask_ring_samples", "mask_update_stride", "confidence"}
     cfg = TrackerConfig(mask_ring=3, fit_step=1.2, mask_bins=[16, 8, 8])
     d = cfg.to_dict()
     assert [k for k in d if k in NEW] == ["fit_step", "mask_bins", "mask_ring"] and len(d) == 47

@@ -335,3 +335,49 @@ def test_box_fit_is_off_without_the_likelihood_code():
     on = track(clip, TrackerConfig(box_fit=0.3, **colour), progress=False, keep_images=False)
     off = track(clip, TrackerConfig(box_fit=0.0, **colour), progress=False, keep_images=False)
     assert np.array_equal(on.boxes, off.boxes)
+
+
+PROMINENCE = TrackerConfig(radius=3, max_cells=10, confidence="prominence")
+
+
+def ref_prominence(best, floor, reference):
+    """numpy: the two-class confidence as prominence (best and floor as fractions of the RAMs, the
+    reference as the state holds it): the first step judges against its own best."""
+    ref = reference if reference != 0 else best
+    span = ref - floor
+    return (best - floor) / span if span > 1e-6 else 1.0
+
+
+@pytest.mark.slow
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_prominence_confidence_matches_numpy_and_gates_learning(seed):
+    """``confidence="prominence"``: each step's confidence is (best - map mean) / (reference - map
+    mean), the memory learns where it reaches ``lost_threshold``, the reference moves as before."""
+    from helpers import blob_clip
+    from jwnn.track import build
+    from jwnn.track.plan import make_plan
+
+    clip = blob_clip(T=6, seed=seed)
+    retina = PROMINENCE.retina_for(clip.first_box[2:])
+    trk, num = build(PROMINENCE, retina), make_plan(PROMINENCE, retina, frozenset()).num
+    state = trk.init(clip.frame(0), clip.first_box)
+    for t in range(1, len(clip)):
+        before = float(state.reference) / num  # the state holds sums over the RAMs, the maps their means
+        state, out = trk.step(state, clip.frame(t))
+        rmap = np.asarray(out.response_map, np.float64)
+        best, floor = float(rmap.max()), float(rmap.mean())
+        want = ref_prominence(best, floor, before)
+        assert np.isclose(float(out.confidence), want, rtol=1e-4, atol=1e-5), (t, float(out.confidence), want)
+        assert bool(out.learned) == (want >= PROMINENCE.recovery.lost_threshold)
+        judged = before if before != 0 else best
+        moved = 0.9 * judged + 0.1 * best if bool(out.learned) else judged
+        assert np.isclose(float(state.reference) / num, moved, rtol=1e-4, atol=1e-6), t
+
+
+def test_confidence_is_checked_and_kept_out_of_old_dicts():
+    assert TrackerConfig(confidence="prominence").memory.confidence == "prominence"
+    assert "confidence" not in TrackerConfig().to_dict()  # the default's dict (and settings hash) as before
+    assert TrackerConfig.from_dict(TrackerConfig(confidence="prominence").to_dict()).memory.confidence == "prominence"
+    with pytest.raises(ValueError, match="confidence"):
+        TrackerConfig(confidence="peak")

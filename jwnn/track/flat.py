@@ -35,6 +35,7 @@ FLAT: dict[str, tuple[str, str | None]] = {
     "mask_rate": ("mask", "rate"), "mask_min_share": ("mask", "min_share"), "mask_samples": ("mask", "samples"),
     "mask_ring_cells": ("mask", "ring_cells"), "mask_ring_samples": ("mask", "ring_samples"),
     "mask_update_stride": ("mask", "update_stride"),
+    "confidence": ("memory", "confidence"),
 }
 #: The flat names added after the 44 first ones (to_dict writes them only where they differ from
 #: their defaults).

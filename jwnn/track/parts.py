@@ -27,6 +27,7 @@ __all__ = ["Retina", "Encoder", "Memory", "TwoClass", "Single", "Search", "Recov
 POLICIES = ("forget", "reset", "accumulate", "frozen")
 CENTRES = ("plain", "robust")
 VOTES = ("ratio", "hit")
+CONFIDENCES = ("ratio", "prominence")
 COUNTER_DTYPES = {"uint8": 255, "uint16": 65535, "int32": 2**31 - 1}  # each counter dtype's largest count
 
 # ----------------------------------------------------------------------------- checks
@@ -154,6 +155,10 @@ class TwoClass(Memory):
     vote: ``ratio`` (per-RAM log ratio of the two memories: only what belongs to the target
         votes, counted by value) or [``hit``] (seen / not seen in each memory).
     eps, score_clip: the log ratio's prior count and bound.
+    confidence: what the loss test and the learning gate read: [``ratio``] the best score over its
+        running reference; ``prominence`` the best score's height over the map's mean against the
+        reference's height over it (the signed scores of a new view can all be negative while the
+        target's window still stands out: the ratio then calls it lost and the memory stops learning).
     """
 
     KIND: ClassVar[str] = "two_class"
@@ -164,9 +169,11 @@ class TwoClass(Memory):
     vote: str = "ratio"
     eps: float = 0.01
     score_clip: float = 4.0
+    confidence: str = "ratio"
 
     def __post_init__(self):
         super().__post_init__()
+        _one_of(self, "confidence", CONFIDENCES)
         for fld in ("rate", "surround_rate"):
             _within(self, fld, 0.0, 1.0)
         for fld in ("surround", "eps", "score_clip"):

@@ -157,9 +157,15 @@ def learn(plan: Plan, state: TrackerState, looks: tuple, choice: Choice) -> Lear
     policy on the chosen window."""
     mem, recovery = plan.memory, plan.recovery
     best = choice.score.reshape(-1)[choice.by * plan.side + choice.bx].astype(jnp.float32)
-    ref = jnp.where(state.reference > 0, state.reference, jnp.maximum(best, 1e-6)) if plan.two_class \
-        else state.reference
-    confidence = best / jnp.maximum(ref, 1e-6)
+    if plan.two_class and mem.confidence == "prominence":  # the peak's height over the map's mean, against the reference's
+        floor = jnp.mean(choice.score.astype(jnp.float32))
+        ref = jnp.where(state.reference != 0, state.reference, best)  # the first step: this frame's best
+        span = ref - floor
+        confidence = jnp.where(span > 1e-6, (best - floor) / jnp.maximum(span, 1e-6), 1.0)
+    else:
+        ref = jnp.where(state.reference > 0, state.reference, jnp.maximum(best, 1e-6)) if plan.two_class \
+            else state.reference
+        confidence = best / jnp.maximum(ref, 1e-6)
     learned = confidence >= mem.learn_threshold
     if recovery is not None:  # a lost target is not learned
         learned = learned & (confidence >= recovery.lost_threshold)
