@@ -82,6 +82,26 @@ def grow_clip(T=60, H=160, W=200, s0=24, seed=0):
     return Clip("grow", np.stack(frames), np.array(boxes, float))
 
 
+def fast_blob_clip(T=30, H=120, W=160, s=8, speed=6, seed=3):
+    """A small textured square (``s`` px) moving ``speed`` px a frame over blocks of dull colours:
+    right, down-left, then left (it stays inside the frame)."""
+    rng = np.random.default_rng(seed)
+    bg = background(rng, H, W)
+    d = int(round(speed / np.sqrt(2)))
+    moves = [(0, speed)] * 12 + [(d, -d)] * 6 + [(0, -speed)] * (T - 19)
+    y, x = H // 3, 20
+    frames, boxes = [], []
+    tex = texture(s)
+    for t in range(T):
+        if t:
+            y, x = y + moves[t - 1][0], x + moves[t - 1][1]
+        im = bg.copy()
+        im[y:y + s, x:x + s] = tex
+        frames.append(np.clip(im + rng.normal(0, 3, im.shape), 0, 255).astype(np.uint8))
+        boxes.append([x, y, s, s])
+    return Clip("fast_blob", np.stack(frames), np.array(boxes, float))
+
+
 def occlusion_clip(T=50, H=160, W=240, s=24, hide=(15, 25), seed=0):
     """A textured square moving right; gone for frames 15..24; then back far away, moving left."""
     rng = np.random.default_rng(seed)

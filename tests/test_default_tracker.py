@@ -7,7 +7,7 @@ import pytest
 from jwnn import metrics
 from jwnn.clips import load_clip, make_dough_clip
 from jwnn.track import TrackerConfig, TwoClass, start, track
-from helpers import GOLDEN, digest, grow_clip, occlusion_clip
+from helpers import GOLDEN, digest, fast_blob_clip, grow_clip, occlusion_clip
 
 
 @pytest.mark.slow
@@ -57,8 +57,18 @@ def test_default_reacquires_a_target_shown_again_elsewhere():
     assert np.all(iou[:15] > 0.7)
     assert not res.outputs.learned[16:25].any()  # nothing learned while the target is gone
     back = np.nonzero(iou[25:] > 0.5)[0]
-    assert back.size and back[0] <= 10, np.round(iou[25:], 2)  # found again within 10 frames
+    assert back.size and back[0] <= 5, np.round(iou[25:], 2)  # found again within 5 frames
     assert np.all(iou[25 + back[0]:] > 0.5)  # and kept
+
+
+@pytest.mark.slow
+def test_default_holds_a_small_fast_target():
+    """An 8 x 8 pixel target moving 6 px a frame (three quarters of its side) over a blocky background."""
+    clip = fast_blob_clip()
+    res = track(clip, TrackerConfig(), progress=False, outputs=())
+    iou = metrics.iou(res.boxes, clip.boxes)
+    assert np.linalg.norm(np.diff(clip.boxes[:, :2], axis=0), axis=1).min() >= 5.6  # it does move that fast
+    assert iou.min() >= 0.5, np.round(iou, 2)
 
 
 @pytest.mark.slow
