@@ -14,7 +14,7 @@ from jwnn.track.rollout import rollout
 from helpers import DEFAULT_SMALL, PAPER_SMALL, blob_clip, occlusion_clip, same_outputs
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cfg", [PAPER_SMALL, DEFAULT_SMALL], ids=["paper", "default"])
+@pytest.mark.parametrize("cfg", [PAPER_SMALL], ids=["paper"])  # each clip its own rollout: the default's is test_rollout's
 def test_concurrent_batch_equals_each_clip_alone_bit_for_bit(cfg):
     clips = [blob_clip(T=8, seed=s) for s in range(3)]
     alone = [track(c, cfg, progress=False, keep_images=False) for c in clips]

@@ -45,7 +45,7 @@ def _demo(tmp_path, cache_dir, *flags):
     env = dict(os.environ, JWNN_CACHE_DIR=str(cache_dir))
     env.pop("JWNN_NO_COMPILE_CACHE", None)
     cmd = [sys.executable, "-m", "jwnn", "demo", "--frames", "25", "--no-video", "--no-masks", "--quiet",
-           "--set", "radius=3", "max_cells=10", "--out", str(tmp_path / "out"), *flags]
+           "--preset", "paper", "--set", "radius=3", "max_cells=10", "--out", str(tmp_path / "out"), *flags]  # (compiles fast)
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
 
