@@ -381,3 +381,18 @@ def test_confidence_is_checked_and_kept_out_of_old_dicts():
     assert TrackerConfig.from_dict(TrackerConfig(confidence="prominence").to_dict()).memory.confidence == "prominence"
     with pytest.raises(ValueError, match="confidence"):
         TrackerConfig(confidence="peak")
+
+
+@pytest.mark.slow
+def test_a_coarse_probe_with_the_box_fit_reads_its_own_region():
+    """coarse with box_fit (the default's): the coarse probe's region is wider than the others',
+    so the colour extent is taken in each probe's own region (it raised a shape error before)."""
+    from helpers import blob_clip
+    from jwnn.track import track
+
+    clip = blob_clip(T=5, seed=2)
+    cfg = TrackerConfig(radius=3, max_cells=10, coarse=3)
+    assert cfg.search.box_fit > 0
+    res = track(clip, cfg, progress=False, outputs=())
+    host = track(clip, cfg, progress=False, outputs=(), path="host")
+    assert np.array_equal(res.boxes, host.boxes) and np.isfinite(res.boxes).all()

@@ -94,12 +94,18 @@ def _fitted(plan: Plan, state: TrackerState, looks: tuple, choice: Choice, size)
     """``size`` moved ``box_fit`` of the way towards the extent of the object-coloured cells around
     the chosen window (at most ``fit_step`` a frame, only while their contrast is ``fit_contrast``)."""
     search = plan.search
-    R, s = search.radius, search.stride
-    a, b = plan.colour_planes
-    bits_k = _pick(looks, choice.k, "bits")
-    on = 2 * bits_k[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # [Hr, Wr] posterior > 0.5
-    at = jnp.stack([(choice.dy + R) * s, (choice.dx + R) * s])
-    extent, contrast = colour_extent(on, at, plan.retina, plan.fit_margin, search.fit_floor, search.fit_pad)
+    R, (a, b) = search.radius, plan.colour_planes
+
+    def extent_of(bits, s):  # in one probe's region: the chosen window sits (dy + R) * s cells in
+        on = 2 * bits[..., a:b].astype(jnp.int32).sum(-1) > (b - a)  # [Hr, Wr] posterior > 0.5
+        at = jnp.stack([(choice.dy + R) * s, (choice.dx + R) * s])
+        return colour_extent(on, at, plan.retina, plan.fit_margin, search.fit_floor, search.fit_pad)
+
+    if len(set(p.stride for p in plan.probes)) == 1:
+        extent, contrast = extent_of(_pick(looks, choice.k, "bits"), search.stride)
+    else:  # probes of several strides (the coarse one): each in its own region, the chosen one kept
+        both = [extent_of(lk.bits, p.stride) for lk, p in zip(looks, plan.probes)]
+        extent, contrast = (jnp.stack(v)[choice.k] for v in zip(*both))
     fit = extent * choice.cell * size / choice.size  # the extent in the new size's units
     fit = jnp.clip(fit, size / search.fit_step, size * search.fit_step)
     size = jnp.where(contrast >= search.fit_contrast, size + plan.box_fit * (fit - size), size)
