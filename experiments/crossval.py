@@ -118,8 +118,9 @@ def main(argv=None):
     picked = fold_picks(results)
     md = markdown(results, picked)
     args.out.mkdir(parents=True, exist_ok=True)
+    command = " ".join(["python experiments/crossval.py", *(argv if argv is not None else sys.argv[1:])])
     (args.out / "crossval.md").write_text(f"# Cross-validation of the default's settings over four folds\n\n"
-                                          f"code {code_version()}; `python experiments/crossval.py`\n\n{md}\n")
+                                          f"code {code_version()}; `{command}`\n\n{md}\n")
     (args.out / "crossval.json").write_text(json.dumps({"code": code_version(), "picks": picked, "results": {
         n: {c: {k: r.get(k) for k in ("auc", "sr", "precision20", "fps", "error")} for c, r in rows.items()}
         for n, rows in results.items()}, "configs": {n: c.to_dict() for n, c in cands.items()}}, indent=1, default=float))
