@@ -49,7 +49,7 @@ def in_memory(clip):
     return clip if decoded(clip) else dataclasses.replace(clip, frames=clip.load_all())
 
 
-def _scan_ms(config, clip, name: str) -> float:
+def _rollout_ms(config, clip, name: str) -> float:
     """ms a frame of the whole in-memory ``clip`` through the compiled rollout, with or without the mask."""
     from jwnn.track import track
 
@@ -64,27 +64,27 @@ def _medians(t: dict, kinds) -> dict:
     return out
 
 
-def scan_mask_cost(config, clip, rounds: int = 3) -> dict:
-    """The mask's cost through the compiled rollout alone (``scan_*`` of :func:`mask_cost`), with the frames
+def rollout_mask_cost(config, clip, rounds: int = 3) -> dict:
+    """The mask's cost through the compiled rollout alone (``rollout_*`` of :func:`mask_cost`), with the frames
     stepped (``frames``: T - 1), so that clips sum by their frames (:func:`mask_share_of`)."""
     clip = in_memory(clip)
     for name in MASK_OUTPUTS:
-        _scan_ms(config, clip, name)  # compiled before the rounds
-    t = {("scan", n): [] for n in MASK_OUTPUTS}
+        _rollout_ms(config, clip, name)  # compiled before the rounds
+    t = {("rollout", n): [] for n in MASK_OUTPUTS}
     for _ in range(rounds):
         for n in MASK_OUTPUTS:
-            t["scan", n].append(_scan_ms(config, clip, n))
-    return {"clip": clip.name, "frames": len(clip) - 1, **_medians(t, ("scan",))}
+            t["rollout", n].append(_rollout_ms(config, clip, n))
+    return {"clip": clip.name, "frames": len(clip) - 1, **_medians(t, ("rollout",))}
 
 
 def mask_share_of(costs) -> dict:
-    """The mask's share of the time over several clips' :func:`scan_mask_cost`: the frames' total time
+    """The mask's share of the time over several clips' :func:`rollout_mask_cost`: the frames' total time
     with the mask against without it (``1 - without / with``), and the per-clip range."""
-    w = sum(c["scan_ms"] * c["frames"] for c in costs)
-    wo = sum(c["scan_without_mask_ms"] * c["frames"] for c in costs)
-    shares = [c["scan_mask_share"] for c in costs]
-    return {"clips": len(costs), "frames": sum(c["frames"] for c in costs), "scan_s": w / 1e3,
-            "scan_without_mask_s": wo / 1e3, "scan_mask_share": 1.0 - wo / w,
+    w = sum(c["rollout_ms"] * c["frames"] for c in costs)
+    wo = sum(c["rollout_without_mask_ms"] * c["frames"] for c in costs)
+    shares = [c["rollout_mask_share"] for c in costs]
+    return {"clips": len(costs), "frames": sum(c["frames"] for c in costs), "rollout_s": w / 1e3,
+            "rollout_without_mask_s": wo / 1e3, "rollout_mask_share": 1.0 - wo / w,
             "clip_share_min": min(shares), "clip_share_max": max(shares)}
 
 
@@ -102,7 +102,7 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
 
     - ``step_*`` (ms): one compiled step called ``reps`` times on the same state and frame 1 (the state
       is not carried on: every call does frame 1's work);
-    - ``scan_*`` (ms): time per frame of the whole in-memory ``clip`` through the compiled rollout (the steps
+    - ``rollout_*`` (ms): time per frame of the whole in-memory ``clip`` through the compiled rollout (the steps
       as the tracker runs them, learning and forgetting included).
 
     ``*_share`` is the mask's part of the time with it: ``1 - without / with`` (the fps it costs)."""
@@ -118,13 +118,13 @@ def mask_cost(config, clip, reps: int = 100, rounds: int = 7) -> dict:
 
     step_ms = lambda name: _repeat_ms(*calls[name], frame, reps)
     for name in MASK_OUTPUTS:
-        _scan_ms(config, clip, name)  # compiled before the rounds
-    t = {(k, n): [] for k in ("step", "scan") for n in MASK_OUTPUTS}
+        _rollout_ms(config, clip, name)  # compiled before the rounds
+    t = {(k, n): [] for k in ("step", "rollout") for n in MASK_OUTPUTS}
     for _ in range(rounds):
         for n in MASK_OUTPUTS:
             t["step", n].append(step_ms(n))
-            t["scan", n].append(_scan_ms(config, clip, n))
-    return {"clip": clip.name, **_medians(t, ("step", "scan"))}
+            t["rollout", n].append(_rollout_ms(config, clip, n))
+    return {"clip": clip.name, **_medians(t, ("step", "rollout"))}
 
 
 def fusion_gain(config, clip, box, retina, reps: int = 60, rounds: int = 15) -> dict:

@@ -1,4 +1,4 @@
-"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone (the scan path and the lane
+"""Batch throughput of the DRASiW tracker: 16 clips at once vs one clip alone (the rollout path and the lane
 scheduler); 4 fake devices vs 1.
 
     python experiments/bench_batch.py [--clips ../shared/clips] [--n-clips 16] [--frames 40]
@@ -8,12 +8,12 @@ fewer; the generated dough clip when the folder is absent) are decoded into memo
 tracking is timed. All runs use the default TrackerConfig and one common retina grid (the median of
 the clips' own grids), so they share one compiled step:
 
-- scan: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
+- rollout: the clips' frames edge-padded to one size (``jwnn.evaluate.batch.pad_into``); one clip alone
   through the compiled rollout (``jwnn.track.rollout.rollout``; ``one_clip``: clip 0, ``alone_in_turn``: every
   clip alone, one after the other) vs all of them through ``jwnn.track.batch.rollout_batch``: as concurrent rollouts
   (``concurrent``, its default: ``--threads`` at a time) and as the rollout's chunks vmapped over
   ``--lanes`` clips and all at once (``vmapL``); total frames/s, the ratios to one clip alone, and
-  whether the batched boxes equal the clip's boxes alone (every clip; ``scan_batch_parts_from_alone``
+  whether the batched boxes equal the clip's boxes alone (every clip; ``rollout_batch_parts_from_alone``
   names those that do not);
 - alone: each clip with the plain per-clip step (``jwnn.track.build`` + ``step``), frames/s;
 - batch: all clips in one vmapped, sharded step (``jwnn.evaluate.batch``), total frames/s;
@@ -21,21 +21,21 @@ the clips' own grids), so they share one compiled step:
 - devices: a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` runs the batch
   on 4 devices and on 1 and compares every box and MI centre.
 
-``--preset paper`` runs the papers' tracker instead of the default; ``--no-lanes`` only the scan path.
+``--preset paper`` runs the papers' tracker instead of the default; ``--no-lanes`` only the rollout path.
 Prints one JSON line. The CPU may be shared with other work: the figures are indicative.
 
-Measured (2 cores, 16 clips x 40 frames padded to 854 x 640): one clip's scan keeps one core busy
-(CPU time / wall time 0.99), so the concurrent scans run at up to ~1.8x the clips alone in turn
+Measured (2 cores, 16 clips x 40 frames padded to 854 x 640): one clip's rollout keeps one core busy
+(CPU time / wall time 0.99), so the concurrent rollouts run at up to ~1.8x the clips alone in turn
 when the second core is free, and at ~1.05x when other work holds it (at 1407974, an idle VM,
 ``--no-lanes --repeats 7``: 1.52x median repeat by repeat, 1.33x-1.92x; clip 0 alone is about 1.6x
-cheaper a frame than the average clip, so against it alone the batch is 1.07x). The vmapped scans: the paper preset's
-integer counts batch exactly (boxes equal alone) but slower than one clip's scan (0.17x all at once,
+cheaper a frame than the average clip, so against it alone the batch is 1.07x). The vmapped rollouts: the paper preset's
+integer counts batch exactly (boxes equal alone) but slower than one clip's rollout (0.17x all at once,
 0.46x in chunks of 2 or 4; a likely cause, not profiled: the lanes' memories leave the caches); the default's
 ``recover`` branch is a ``lax.cond``, which ``vmap`` turns into a select that runs the frame scan every
 frame (the batched step is several times slower than one clip's). Its boxes are the clips' alone
 too, every clip with ``--lanes 2, 4`` and all at once, since grey's products are rounded apart and the
 score maps are summed in fixed point (before, 10 of the 16 parted with ``--lanes 2`` and 15 all at
-once: ``jwnn.track.batch.rollout_batch``' docstring, then ``scan_clips``'). The lane scheduler's batch on 4 devices equals
+once: ``jwnn.track.batch.rollout_batch``' docstring, then ``rollout_clips``'). The lane scheduler's batch on 4 devices equals
 the batch on 1 and each clip alone since the scale probes' sizes are rounded apart (1407974; before,
 the 16-wide step parted from the clip alone by an ulp, 3e-5 px).
 """
@@ -110,9 +110,9 @@ def padded(clips):
     return out, np.stack([c.first_box for c in clips]), np.array([c.frame_shape for c in clips], np.float32)
 
 
-def scan_runs(clips, config, grid, repeats, lanes, threads=None):
-    """Total frames/s through the scan path, ``repeats`` times interleaved: one clip alone (clip 0),
-    every clip alone one after the other, all of them as concurrent scans (``rollout_batch``' default,
+def rollout_runs(clips, config, grid, repeats, lanes, threads=None):
+    """Total frames/s through the rollout path, ``repeats`` times interleaved: one clip alone (clip 0),
+    every clip alone one after the other, all of them as concurrent rollouts (``rollout_batch``' default,
     ``threads`` at a time) and as vmapped chunks of each of ``lanes`` clips; and whether the batched
     boxes equal each clip's alone, and the clips whose boxes do not (every clip, every way)."""
     from jwnn.track.batch import rollout_batch
@@ -181,9 +181,9 @@ def main():
     ap.add_argument("--alone-clips", type=int, default=4, help="how many clips to time alone")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best of each counts")
     ap.add_argument("--preset", choices=("default", "paper"), default="default")
-    ap.add_argument("--lanes", default="2,4", help="clips per vmapped scan to try besides all of them")
-    ap.add_argument("--threads", type=int, default=None, help="concurrent scans (default: the usable cores)")
-    ap.add_argument("--no-lanes", action="store_true", help="only the scan path (skip the lane scheduler and the devices check)")
+    ap.add_argument("--lanes", default="2,4", help="clips per vmapped rollout to try besides all of them")
+    ap.add_argument("--threads", type=int, default=None, help="concurrent rollouts (default: the usable cores)")
+    ap.add_argument("--no-lanes", action="store_true", help="only the rollout path (skip the lane scheduler and the devices check)")
     ap.add_argument("--devices-check", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.devices_check:
@@ -196,23 +196,23 @@ def main():
     config, clips, grid = setup(args)
     before = load_state()
     lanes = sorted({len(clips), *[int(v) for v in args.lanes.split(",") if v]})
-    runs, parted = scan_runs(clips, config, grid, args.repeats, lanes, args.threads)
+    runs, parted = rollout_runs(clips, config, grid, args.repeats, lanes, args.threads)
     best = {k: max(v) for k, v in runs.items()}
-    scan = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
+    rollout = {"preset": args.preset, "clips": len(clips), "frames_per_clip": args.frames, "grid": list(grid),
             **before, "usable_cores": usable_cores(),
-            "scan_fps": {k: round(v, 1) for k, v in best.items()},
+            "rollout_fps": {k: round(v, 1) for k, v in best.items()},
             # the batch against one clip alone: clip 0, and the same clips alone one after the other
-            "scan_ratio": {k: round(v / best["one_clip"], 3) for k, v in best.items() if k != "one_clip"},
-            "scan_ratio_to_alone_in_turn": {k: round(v / best["alone_in_turn"], 3) for k, v in best.items()
+            "rollout_ratio": {k: round(v / best["one_clip"], 3) for k, v in best.items() if k != "one_clip"},
+            "rollout_ratio_to_alone_in_turn": {k: round(v / best["alone_in_turn"], 3) for k, v in best.items()
                                             if k not in ("one_clip", "alone_in_turn")},
             # repeat by repeat (the pairs ran next to each other): concurrent / alone in turn
             "concurrent_over_alone_per_repeat": [round(a / b, 3) for a, b in zip(runs["concurrent"], runs["alone_in_turn"])],
             "load_after": load_state()["load"],
-            "scan_batch_equals_alone": {k: not v for k, v in parted.items()},
-            "scan_batch_parts_from_alone": {k: sorted(v) for k, v in parted.items() if v},
-            "scan_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
+            "rollout_batch_equals_alone": {k: not v for k, v in parted.items()},
+            "rollout_batch_parts_from_alone": {k: sorted(v) for k, v in parted.items() if v},
+            "rollout_runs": {k: [round(v, 1) for v in vs] for k, vs in runs.items()}}
     if args.no_lanes:
-        print(json.dumps(scan))
+        print(json.dumps(rollout))
         return
     alone, batched = [], []
     for _ in range(args.repeats):  # interleaved; the best of each (the CPU is shared)
@@ -227,7 +227,7 @@ def main():
                         str(args.n_clips), "--frames", str(args.frames), "--preset", args.preset], env=env, capture_output=True, text=True)
     dev = json.loads(p.stdout.split("RESULT", 1)[1]) if "RESULT" in p.stdout else {"error": p.stderr[-2000:]}
     print(json.dumps({
-        **scan,
+        **rollout,
         "frame_shape": [max(c.frame_shape[0] for c in clips), max(c.frame_shape[1] for c in clips)],
         "devices": jax.device_count(),
         "fps_one_clip_alone": round(fps_alone, 1),

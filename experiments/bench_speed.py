@@ -13,8 +13,8 @@ retina for the clip's first box (16 cells on the long side, several probes a fra
     python experiments/bench_speed.py [--reps 200] [--real ../shared/clips/davis_blackswan]
 
 ``default_real``: the default's figures on a real clip too (480 x 854 frames, beside the small
-built-in clip). ``scan_over_host`` is the best scan run over the best host run;
-``scan_over_host_paired`` the median over the rounds of each round's scan / host (its two runs back to
+built-in clip). ``rollout_over_host`` is the best rollout run over the best host run;
+``rollout_over_host_paired`` the median over the rounds of each round's rollout / host (its two runs back to
 back, so a change of the shared machine's speed between rounds cancels out). ``fusion``: the step
 with and without :func:`jwnn.fusion.materialize` (its ``ENABLED`` switch), interleaved in this
 process, and the share of the time it saves (:func:`_timing.fusion_gain`).
@@ -58,22 +58,22 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dic
     lean_state = lean.init(f0, box)
     lean_state, _ = lean.step(lean_state, f1)
     eval_ms = median_ms(lean.step, lean_state, f1, reps=reps)
-    fps = {"host": [], "scan": []}
+    fps = {"host": [], "rollout": []}
     boxes = {}
     for _ in range(repeats):  # interleaved: the shared CPU's load hits both alike
-        for path in ("host", "scan"):
+        for path in ("host", "rollout"):
             res = track(clip, cfg, progress=False, keep_images=False, path=path)
             fps[path].append(res.fps)
             boxes[path] = res.boxes
-    host, scan = max(fps["host"]), max(fps["scan"])
-    paired = [s / h for h, s in zip(fps["host"], fps["scan"])]  # each round's two runs back to back
+    host, rollout = max(fps["host"]), max(fps["rollout"])
+    paired = [s / h for h, s in zip(fps["host"], fps["rollout"])]  # each round's two runs back to back
     return {
         "retina": list(retina), "step_ms": step_ms, "step_fps": 1e3 / step_ms, "step_compile_s": compile_s,
         "eval_step_ms": eval_ms, "eval_step_fps": 1e3 / eval_ms,
-        "track_host_fps": host, "track_scan_fps": scan, "scan_over_host": scan / host,
-        "scan_over_host_paired": float(np.median(paired)),
-        "same_boxes": bool(np.array_equal(boxes["host"], boxes["scan"])),
-        "track_host_runs": [round(v, 1) for v in fps["host"]], "track_scan_runs": [round(v, 1) for v in fps["scan"]],
+        "track_host_fps": host, "track_rollout_fps": rollout, "rollout_over_host": rollout / host,
+        "rollout_over_host_paired": float(np.median(paired)),
+        "same_boxes": bool(np.array_equal(boxes["host"], boxes["rollout"])),
+        "track_host_runs": [round(v, 1) for v in fps["host"]], "track_rollout_runs": [round(v, 1) for v in fps["rollout"]],
         "track_frames": len(clip), "track_retina": list(res.retina),
     }
 
@@ -81,7 +81,7 @@ def bench(cfg: TrackerConfig, clip, box, retina, reps: int, repeats: int) -> dic
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=7, help="interleaved host / scan runs; the best of each")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved host / rollout runs; the best of each")
     ap.add_argument("--real", type=Path, default=REAL_CLIP,
                     help="a real clip also timed with the default (skipped when it is not there)")
     args = ap.parse_args()

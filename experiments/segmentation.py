@@ -12,7 +12,7 @@ clips of the per-clip mean (DAVIS's way), ``j_frames`` the mean over all scored 
 which tells the mask's quality apart from the tracking's. The generated dough clip (where the tracker
 stays on target) is scored apart.
 Also times the mask against the step: the compiled step with the mask and without it (the
-difference is the mask's cost) on the first clip, the whole clip through the scan path with and
+difference is the mask's cost) on the first clip, the whole clip through the rollout path with and
 without it on every clip (``--cost-rounds`` interleaved rounds a clip; the share is of all the clips'
 frames together), and the host upsampling to pixels. ``--refine grabcut`` adds the row "step mask + grabcut":
 the step's mask refined on the host by GrabCut seeded with it (:func:`jwnn.track.mask.grabcut_refine`),
@@ -37,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _timing import mask_cost, mask_share_of, scan_mask_cost  # noqa: E402
+from _timing import mask_cost, mask_share_of, rollout_mask_cost  # noqa: E402
 from jwnn import metrics  # noqa: E402
 from jwnn.clips import list_clips, load_clip, make_dough_clip
 from jwnn.track import TrackerConfig, track
@@ -71,7 +71,7 @@ def variants(thresholds):
 
 def time_mask(res, clip, config: TrackerConfig, reps: int = 100) -> dict:
     """The mask's cost against the step (:func:`_timing.mask_cost`: one compiled step repeated, and
-    the whole clip through the scan path), plus the host upsampling to frame pixels (needed only to
+    the whole clip through the rollout path), plus the host upsampling to frame pixels (needed only to
     write or score pixel masks)."""
     out = mask_cost(config, clip, reps)
     o = res.outputs
@@ -89,8 +89,8 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: st
         cost_rounds: int = 3) -> dict:
     """Track every clip once and score the mask variants; ``clips``: Clip objects or paths;
     ``refine="grabcut"`` adds the step mask refined by GrabCut (row :data:`REFINED`). ``timed``: the
-    mask's cost on the first clip (:func:`time_mask`) and, with ``cost_rounds`` > 0, through the scan
-    path on every clip (:func:`_timing.scan_mask_cost`, that many interleaved rounds a clip), summed
+    mask's cost on the first clip (:func:`time_mask`) and, with ``cost_rounds`` > 0, through the rollout
+    path on every clip (:func:`_timing.rollout_mask_cost`, that many interleaved rounds a clip), summed
     over the clips' frames (:func:`_timing.mask_share_of`)."""
     rows = SEGMENTER_ROWS if config.mask_cells else ()
     names = ["gt box filled", "drasiw boxes filled"] + [v[0] for v in variants(thresholds)] + [r[0] for r in rows]
@@ -131,7 +131,7 @@ def run(clips, thresholds, config: TrackerConfig, timed: bool = True, refine: st
         if timed and not timing:
             timing = time_mask(res, clip, config)
         if timed and cost_rounds > 0:
-            costs.append(scan_mask_cost(config, clip, cost_rounds))
+            costs.append(rollout_mask_cost(config, clip, cost_rounds))
     if costs:
         timing["over_clips"] = mask_share_of(costs)
         timing["per_clip"] = costs
@@ -158,16 +158,16 @@ def markdown(out: dict, title: str) -> str:
     t = out["timing"]
     if t:
         ms = lambda k: f"{t[k + '_ms']:.3f} ms with the mask, {t[k + '_without_mask_ms']:.3f} ms without"
-        lines += ["", f"mask cost ({t['clip']}, medians of interleaved rounds): the whole clip through the scan path "
-                  f"{ms('scan')} a frame: the mask costs {100 * t['scan_mask_share']:.1f} % of the fps; one step "
+        lines += ["", f"mask cost ({t['clip']}, medians of interleaved rounds): the whole clip through the rollout path "
+                  f"{ms('rollout')} a frame: the mask costs {100 * t['rollout_mask_share']:.1f} % of the fps; one step "
                   f"repeated on frame 1 {ms('step')}: {100 * t['step_mask_share']:.1f} %; host upsampling to frame "
                   f"pixels {t['upsample_s'] * 1e6:.0f} us per frame"]
         if "over_clips" in t:
             o = t["over_clips"]
-            lines += ["", f"mask cost over the {o['clips']} clips through the scan path ({o['frames']} frames, "
-                      f"medians of interleaved rounds a clip, summed over the frames): {o['scan_s']:.2f} s with "
-                      f"the mask, {o['scan_without_mask_s']:.2f} s without: the mask costs "
-                      f"{100 * o['scan_mask_share']:.1f} % of the fps (per clip {100 * o['clip_share_min']:.0f} % "
+            lines += ["", f"mask cost over the {o['clips']} clips through the rollout path ({o['frames']} frames, "
+                      f"medians of interleaved rounds a clip, summed over the frames): {o['rollout_s']:.2f} s with "
+                      f"the mask, {o['rollout_without_mask_s']:.2f} s without: the mask costs "
+                      f"{100 * o['rollout_mask_share']:.1f} % of the fps (per clip {100 * o['clip_share_min']:.0f} % "
                       f"to {100 * o['clip_share_max']:.0f} %, mostly noise on short clips)"]
     if out.get("refine_s_per_frame"):
         lines += ["", f"{out['refine']} refinement on the host: {out['refine_s_per_frame'] * 1e3:.1f} ms per frame "
@@ -199,7 +199,7 @@ def main(argv=None):
     ap.add_argument("--refine", choices=track_mask.REFINES, default="none",
                     help="also score the step mask refined on the host (row 'step mask + grabcut')")
     ap.add_argument("--cost-rounds", type=int, default=3,
-                    help="interleaved rounds a clip of the mask's cost through the scan path (0: the first clip only)")
+                    help="interleaved rounds a clip of the mask's cost through the rollout path (0: the first clip only)")
     ap.add_argument("--json", type=Path, help="also write the full result (per clip) here")
     args = ap.parse_args(argv)
     thresholds = [float(v) for v in args.thresholds.split(",") if v.strip()]

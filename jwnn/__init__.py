@@ -6,7 +6,7 @@ imports this package first):
 
 - :class:`TrackerConfig` (``jwnn.track.config``): the tracker's settings, ``TrackerConfig()`` the
   default, ``TrackerConfig.paper()`` the papers' tracker;
-- :func:`track` and :func:`track_batch` (``jwnn.track.run``): a clip, or clips of one frame size
+- :func:`track` and :func:`track_batch` (``jwnn.track.tracking``): a clip, or clips of one frame size
   and length, tracked from the first box into :class:`TrackResult`; :func:`summarize` its metrics;
 - :func:`build` (``jwnn.track.tracker``): the tracker's pure ``init`` / ``step`` functions, with
   :class:`TrackerState` and :class:`StepOutput` (one frame's outputs);

@@ -89,7 +89,7 @@ def test_the_walker_sees_every_kind_of_import():
     assert got == {("jwnn.metrics", None), ("jwnn.track.config", None), ("jwnn.track.ram", None),
                    ("jwnn.clips", "Clip"), ("jwnn.cli.common", "parse_box"), ("jwnn.viz", None)}
     assert absolute("jwnn.track", True, 1, "config") == "jwnn.track.config"
-    assert absolute("jwnn.track.run", False, 2, None) == "jwnn"
+    assert absolute("jwnn.track.tracking", False, 2, None) == "jwnn"
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
 

@@ -215,14 +215,14 @@ class _Run:
             return e
 
     def requests(self):
-        return sorted({(ci, t) for L in self.live if L.g.error is None for ci, t in L.lanes.current() if ci >= 0})
+        return sorted({(ci, t) for gr in self.live if gr.g.error is None for ci, t in gr.lanes.current() if ci >= 0})
 
     def fail(self, ci, e):
         self.failed[ci] = e
-        for L in self.live:
-            g = L.g
-            if ci in L.out and g.error is None and ci not in L.reported:
-                L.reported.add(ci)
+        for gr in self.live:
+            g = gr.g
+            if ci in gr.out and g.error is None and ci not in gr.reported:
+                gr.reported.add(ci)
                 self.on_fail and self.on_fail(g, ci, e)
 
     def take(self, frames: dict, r, fr) -> None:
@@ -237,8 +237,8 @@ class _Run:
         frames = {}
         for r, f in pending.items():
             self.take(frames, r, f.result())
-        for L in self.live:
-            L.lanes.drop_failed(self.failed)
+        for gr in self.live:
+            gr.lanes.drop_failed(self.failed)
         for r in [r for r in self.requests() if r not in frames]:
             self.take(frames, r, self.decode(*r))
         return frames
@@ -249,74 +249,74 @@ class _Run:
             if ci not in self.failed and (g.name, self.clips[ci].name) not in self.results:
                 self.on_fail and self.on_fail(g, ci, e)
 
-    def record(self, L: GroupRun, lane, active, box, mi, cm) -> None:
+    def record(self, gr: GroupRun, lane, active, box, mi, cm) -> None:
         """Store the active lanes' outputs; a clip whose last frame this was is done (``on_done``)."""
         for k in np.flatnonzero(active):
             ci, t = lane[k]
-            L.out[ci][0][t] = box[k]
-            L.out[ci][1][t] = mi[k]
-            L.out[ci][2][t] = cm[k]
+            gr.out[ci][0][t] = box[k]
+            gr.out[ci][1][t] = mi[k]
+            gr.out[ci][2][t] = cm[k]
             if t == self.lengths[ci] - 1:
-                r = BatchClipResult(L.out[ci][0], L.out[ci][1], float(L.share[ci]), L.g, L.out[ci][2])
-                self.results[(L.g.name, self.clips[ci].name)] = r
-                self.on_done and self.on_done(L.g, ci, r)
+                r = BatchClipResult(gr.out[ci][0], gr.out[ci][1], float(gr.share[ci]), gr.g, gr.out[ci][2])
+                self.results[(gr.g.name, self.clips[ci].name)] = r
+                self.on_done and self.on_done(gr.g, ci, r)
 
 
-def _fill(L: GroupRun, lane, frames: dict, failed) -> tuple:
+def _fill(gr: GroupRun, lane, frames: dict, failed) -> tuple:
     """The group's frame buffer for this step and its new / running lane masks."""
     n = len(lane)
-    if L.frames is None:  # one host buffer per group, refilled every step
-        L.frames = np.zeros((n, L.H, L.W, 3), np.uint8)
+    if gr.frames is None:  # one host buffer per group, refilled every step
+        gr.frames = np.zeros((n, gr.H, gr.W, 3), np.uint8)
     new, run = np.zeros(n, bool), np.zeros(n, bool)
     for k, (ci, t) in enumerate(lane):  # idle lanes keep stale pixels: they are masked
         fr = frames.get((ci, t)) if ci >= 0 else None
         if fr is None or ci in failed:
             continue
-        pad_into(L.frames[k], fr)
+        pad_into(gr.frames[k], fr)
         (new if t == 0 else run)[k] = True
-    return L.frames, new, run
+    return gr.frames, new, run
 
 
-def _step_lanes(L: GroupRun, lane, batch, run, box, mi, cm) -> None:
+def _step_lanes(gr: GroupRun, lane, batch, run, box, mi, cm) -> None:
     """The running lanes' step (its first call timed as compilation, then a second pure call timed)."""
-    g = L.g
-    _, _, vstep, _, _ = L.comp
+    g = gr.g
+    _, _, vstep, _, _ = gr.comp
     t0 = now()
-    state, b, m, c = vstep(L.state, batch, run)
+    state, b, m, c = vstep(gr.state, batch, run)
     b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
     dt = now() - t0
-    if not L.stepped:  # compiled on this call: time a second (pure) call
-        L.stepped = True
+    if not gr.stepped:  # compiled on this call: time a second (pure) call
+        gr.stepped = True
         g.compile_seconds += dt
         t0 = now()
-        jax.block_until_ready(vstep(L.state, batch, run))
+        jax.block_until_ready(vstep(gr.state, batch, run))
         dt = now() - t0
     g.step_seconds += dt
     g.frames += int(run.sum())
     for k in np.flatnonzero(run):
-        L.share[lane[k][0]] += dt / run.sum()
+        gr.share[lane[k][0]] += dt / run.sum()
     box[run], mi[run], cm[run] = b[run], m[run], c[run]
-    L.state = state
+    gr.state = state
 
 
-def _init_lanes(L: GroupRun, lane, batch, new, clips, box, mi, cm) -> None:
+def _init_lanes(gr: GroupRun, lane, batch, new, clips, box, mi, cm) -> None:
     """Lanes that start a clip: initialised on its frame 0, the other lanes' states kept."""
-    _, vinit, _, vselect, _ = L.comp
+    _, vinit, _, vselect, _ = gr.comp
     t0 = now()
     dummy_box = np.array([0, 0, 8, 8], np.float32)
     b0 = np.stack([clips[ci].first_box if ok else dummy_box for (ci, _), ok in zip(lane, new)]).astype(np.float32)
-    hw = np.array([clips[ci].frame_shape if ok else (L.H, L.W) for (ci, _), ok in zip(lane, new)], np.float32)
+    hw = np.array([clips[ci].frame_shape if ok else (gr.H, gr.W) for (ci, _), ok in zip(lane, new)], np.float32)
     s0, b, m, c = vinit(batch, b0, hw)
-    L.state = s0 if L.state is None else vselect(new, s0, L.state)
+    gr.state = s0 if gr.state is None else vselect(new, s0, gr.state)
     b, m, c = np.asarray(b), np.asarray(m), np.asarray(c)
     box[new], mi[new], cm[new] = b[new], m[new], c[new]
-    L.g.init_seconds += now() - t0
+    gr.g.init_seconds += now() - t0
 
 
-def _step_group(R: _Run, L: GroupRun, lane, frames: dict) -> int:
+def _step_group(R: _Run, gr: GroupRun, lane, frames: dict) -> int:
     """One step of one group's lanes; returns the frames it tracked."""
-    g = L.g
-    batch, new, run = _fill(L, lane, frames, R.failed)
+    g = gr.g
+    batch, new, run = _fill(gr, lane, frames, R.failed)
     if not (new.any() or run.any()):
         return 0
     n = len(lane)
@@ -324,14 +324,14 @@ def _step_group(R: _Run, L: GroupRun, lane, frames: dict) -> int:
     cm = np.zeros((n, *mask_shape(g.config, g.retina)), bool)
     try:
         if run.any():
-            _step_lanes(L, lane, batch, run, box, mi, cm)
+            _step_lanes(gr, lane, batch, run, box, mi, cm)
         if new.any():
-            _init_lanes(L, lane, batch, new, R.clips, box, mi, cm)
+            _init_lanes(gr, lane, batch, new, R.clips, box, mi, cm)
     except Exception as e:  # noqa: BLE001 - the group fails, the others go on
         R.group_failed(g, e)
         return 0
     active = new | run
-    R.record(L, lane, active, box, mi, cm)
+    R.record(gr, lane, active, box, mi, cm)
     return int(active.sum())
 
 
@@ -357,24 +357,24 @@ def run_lanes(
     devices = list(jax.local_devices() if devices is None else devices)
     mesh = _mesh(devices)
     lengths = [len(c) for c in clips]
-    live = [L for L in (_start(g, clips, lengths, mesh, len(devices), lanes, on_fail) for g in groups) if L]
+    live = [gr for gr in (_start(g, clips, lengths, mesh, len(devices), lanes, on_fail) for g in groups) if gr]
     R = _Run(clips, live, lengths, on_done, on_fail)
     if not live:
         return R.results
     pool = ThreadPoolExecutor(max_workers=threads or min(4, os.cpu_count() or 1))
     pending = {r: pool.submit(R.decode, *r) for r in R.requests()}
-    bar = tqdm(total=sum(lengths[ci] for L in live for ci in L.g.clips), desc="batch", unit="frame",
+    bar = tqdm(total=sum(lengths[ci] for gr in live for ci in gr.g.clips), desc="batch", unit="frame",
                disable=not progress)
     try:
-        while any(L.lanes.busy and L.g.error is None for L in live):
+        while any(gr.lanes.busy and gr.g.error is None for gr in live):
             frames = R.gather(pending)
-            cur = {id(L): L.lanes.current() for L in live}
-            for L in live:  # advance now, so the next frames decode while this step runs
-                L.lanes.advance(R.failed)
+            cur = {id(gr): gr.lanes.current() for gr in live}
+            for gr in live:  # advance now, so the next frames decode while this step runs
+                gr.lanes.advance(R.failed)
             pending = {r: pool.submit(R.decode, *r) for r in R.requests()}
-            for L in live:
-                if L.g.error is None:
-                    bar.update(_step_group(R, L, cur[id(L)], frames))
+            for gr in live:
+                if gr.g.error is None:
+                    bar.update(_step_group(R, gr, cur[id(gr)], frames))
     finally:
         for f in pending.values():
             f.cancel()

@@ -42,7 +42,7 @@ def rollout_batch(config, frames, boxes, outputs=None, grid=None, frame_hw=None,
     ``lanes=None``: each clip its own rollout, ``threads`` (default :func:`usable_cores`) at once
     (XLA releases the GIL while one runs); ``timing.step_seconds`` is the wall time of the
     concurrent rollouts, after every clip's frames went to the device (decode) and every clip was
-    initialised (compile). ``lanes=L``: the chunks ``vmap``-ed over ``L`` clips at a time (the last
+    initialised (compile). ``lanes=W``: the chunks ``vmap``-ed over ``W`` clips at a time (the last
     group filled up with copies of its first clip, whose results are dropped). Returns outputs
     ``[B, T, ...]`` and the whole batch's timing (``clips = B``)."""
     frames = check_frames(frames, 5)
@@ -89,17 +89,18 @@ def _vinit(trk):
                   lambda: jax.jit(jax.vmap(lambda f, b, hw: (lambda s: (s, trk.output(s)))(trk.init(f, b, hw)))))[0]
 
 
-def _in_lanes(trk, frames, boxes, hw, L: int, chunk: int) -> RolloutRun:
+def _in_lanes(trk, frames, boxes, hw, width: int, chunk: int) -> RolloutRun:
+    """The clips ``width`` at a time through the vmapped chunk (the last group filled up with copies)."""
     B, T = frames.shape[:2]
     per_clip, total, states = [], timing.Timing(T, 0.0, 0.0, 0.0, "rollout", 0), None
-    for a in range(0, B, L):
-        idx = list(range(a, min(a + L, B)))
+    for a in range(0, B, width):
+        idx = list(range(a, min(a + width, B)))
         real = len(idx)
-        idx += [idx[0]] * (L - real)  # a full group: one compiled shape
+        idx += [idx[0]] * (width - real)  # a full group: one compiled shape
         t0 = timing.now()
         states, first = _vinit(trk)(frames[idx, 0], boxes[idx], hw[idx])
         first = fetch(first)
-        exe, _ = batched_chunk(trk, states, chunk, frames.shape[2:], L)
+        exe, _ = batched_chunk(trk, states, chunk, frames.shape[2:], width)
         compile_s = timing.now() - t0
         states, outs, step_s, decode_s = _lanes_chunks(exe, states, frames[idx], chunk)
         total = total._replace(step_seconds=total.step_seconds + step_s,  # fillers included: real time
@@ -111,8 +112,8 @@ def _in_lanes(trk, frames, boxes, hw, L: int, chunk: int) -> RolloutRun:
 
 
 def _lanes_chunks(exe, states, frames, chunk: int):
-    """Frames ``1 .. T-1`` of ``L`` clips ``[L, T, H, W, 3]`` through the batched chunk; returns the
-    states, outputs ``[L, T-1, ...]`` (None without frames after the first) and the step and decode
+    """Frames ``1 .. T-1`` of ``width`` clips ``[width, T, H, W, 3]`` through the batched chunk; returns the
+    states, outputs ``[width, T-1, ...]`` (None without frames after the first) and the step and decode
     seconds."""
     T = frames.shape[1]
     parts, counts, step_s, decode_s = [], [], 0.0, 0.0
@@ -133,6 +134,6 @@ def _lanes_chunks(exe, states, frames, chunk: int):
         counts.append(count)
     if not parts:
         return states, None, step_s, decode_s
-    host = fetch(parts)  # each [C, L, ...]
+    host = fetch(parts)  # each [C, width, ...]
     join = lambda *xs: None if xs[0] is None else np.swapaxes(np.concatenate([x[:c] for x, c in zip(xs, counts)]), 0, 1)
     return states, StepOutput(*[join(*f) for f in zip(*host)]), step_s, decode_s
