@@ -182,7 +182,9 @@ def test_response_map_matches_reference(case, seed, completion, msb, method, dty
     rng = np.random.default_rng(seed)
     region = rng.integers(0, 2, win.region_shape).astype(np.uint8)
     M = rng.integers(0, 4, (m.num_rams, 2**n)).astype(dtype)
-    out = ram.response_map(jnp.asarray(M), jnp.asarray(region), win, m.weights, threshold=b, method=method)
+    # compiled as one program (as the tracker runs it), not op by op: one compilation an example
+    out = jax.jit(lambda M, x: ram.response_map(M, x, win, m.weights, threshold=b, method=method))(
+        jnp.asarray(M), jnp.asarray(region))
     ref = ref_response_map(M, region, cells_as_ref(m), shape, radius, stride, msb, b=b)
     assert np.array_equal(np.asarray(out.counts), ref)
     assert np.allclose(np.asarray(out.fraction), ref / m.num_rams)
@@ -207,11 +209,13 @@ def test_memories_and_regions_counts_match_reference(case, seed, completion, msb
     Ms = rng.integers(0, 4, (k, m.num_rams, 2**n)).astype(dtype)
     cells = cells_as_ref(m)
     args = (cells, shape, radius, stride, msb, b)
-    mem = ram.memories_counts(jnp.asarray(Ms), jnp.asarray(regions[0]), win, m.weights, b)
+    memories = jax.jit(lambda M, x: ram.memories_counts(M, x, win, m.weights, b))  # one program, not op by op
+    regions_of = jax.jit(lambda M, x: ram.regions_counts(M, x, win, m.weights, b))
+    mem = memories(jnp.asarray(Ms), jnp.asarray(regions[0]))
     assert np.array_equal(np.asarray(mem), ref_memories_counts(Ms, regions[0], *args))
-    one = ram.regions_counts(jnp.asarray(Ms[0]), jnp.asarray(regions), win, m.weights, b)
+    one = regions_of(jnp.asarray(Ms[0]), jnp.asarray(regions))
     assert np.array_equal(np.asarray(one), ref_regions_counts(Ms[0], regions, *args))
-    pairs = ram.regions_counts(jnp.asarray(Ms), jnp.asarray(regions), win, m.weights, b)
+    pairs = regions_of(jnp.asarray(Ms), jnp.asarray(regions))
     assert np.array_equal(np.asarray(pairs), ref_regions_counts(Ms, regions, *args))
 
 

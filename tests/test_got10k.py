@@ -36,14 +36,15 @@ def clips(shared_clips):
 
 @pytest.mark.slow
 def test_wrapper_track_gives_jwnn_tracks_boxes(shared_clips, tmp_path):
-    """got10k's own Tracker.track loop (PIL frames) around 'drasiw' == the `jwnn track` command."""
+    """got10k's own Tracker.track loop (PIL frames) around 'drasiw-paper' == the `jwnn track --preset paper` command."""
     from jwnn import cli
 
     path = shared_clips / "otb_Crossing"
-    assert cli.main(["track", str(path), "--no-video", "--quiet", "--out", str(tmp_path)]) == 0
+    # the paper preset: the wrapper is what is tested, and it compiles in a second
+    assert cli.main(["track", str(path), "--preset", "paper", "--no-video", "--quiet", "--out", str(tmp_path)]) == 0
     cli_boxes = np.loadtxt(tmp_path / "boxes.txt", delimiter=",")  # written with 2 decimals
     clip = load_clip(path)
-    boxes, times = g.JwnnTracker("drasiw").track(g.image_files(clip), clip.first_box)
+    boxes, times = g.JwnnTracker("drasiw-paper").track(g.image_files(clip), clip.first_box)
     assert boxes.shape == cli_boxes.shape == (len(clip), 4) and times.shape == (len(clip),)
     np.testing.assert_array_equal(np.round(boxes, 2), cli_boxes)
 

@@ -1,5 +1,6 @@
 """The weightless head on CNN features (hiob-wnn): binarisation, addresses and memories against numpy
 references, a synthetic target followed with a tiny random VGG, the backbones, the registry wiring."""
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -52,7 +53,7 @@ def test_cell_addresses_match_numpy(m, bits_per_cell, patch, n, seed):
     bits = rng.random((m, m, bits_per_cell)) < 0.4
     head = wnn.make_head(m, bits_per_cell, patch=patch, n=n, seed=seed)
     assert (head.window.words is None) == (m > 31)
-    addr = np.asarray(wnn.cell_addresses(head, jnp.asarray(bits)))
+    addr = np.asarray(jax.jit(lambda b: wnn.cell_addresses(head, b))(jnp.asarray(bits)))  # one program, not op by op
     mapping = make_mapping((patch, patch, bits_per_cell), n, seed)
     assert addr.shape == (mapping.num_rams, m, m)
     np.testing.assert_array_equal(addr, ref_cell_addresses(bits.astype(int), mapping.cells, patch,

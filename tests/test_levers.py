@@ -39,18 +39,18 @@ def test_address_map_matches_numpy(h, w, b, n, radius, stride, seed):
     window = make_window(mapping, radius, stride)
     rng = np.random.default_rng(seed)
     region = rng.integers(0, 2, size=window.region_shape).astype(np.uint8)
-    addr = np.asarray(ram.address_map(jnp.asarray(region), window, mapping.weights))
+    addr = np.asarray(jax.jit(lambda r: ram.address_map(r, window, mapping.weights))(jnp.asarray(region)))  # one program
     cells = [[c if c < mapping.size else -1 for c in row] for row in mapping.cells.tolist()]
     assert np.array_equal(addr, ref_address_map(region, cells, shape, radius, stride))
     # and it is the plain gather over the index tensor, reshaped
-    plain = ram.window_addresses(jnp.asarray(region), jnp.asarray(window.index), jnp.asarray(mapping.weights))
+    plain = jax.jit(ram.window_addresses)(jnp.asarray(region), jnp.asarray(window.index), jnp.asarray(mapping.weights))
     side = 2 * radius + 1
     assert np.array_equal(addr, np.asarray(plain).T.reshape(-1, side, side))
     if n > 8:  # the byte addresses hold n <= 8 bits
         with pytest.raises(ValueError, match="n <= 8"):
             ram.address_map(jnp.asarray(region), window, mapping.weights, method="bytes")
     else:  # four to a word (the default for n <= 8) and bit by bit agree
-        bits = ram.address_map(jnp.asarray(region), window, mapping.weights, method="bits")
+        bits = jax.jit(lambda r: ram.address_map(r, window, mapping.weights, method="bits"))(jnp.asarray(region))
         assert addr.dtype == np.uint8 and np.array_equal(addr, np.asarray(bits))
 
 
@@ -159,7 +159,7 @@ def test_census_bits_match_numpy(hr, wr, planes, thr, seed):
        seed=st.integers(0, 10_000))
 def test_gradient_bits_match_numpy(hr, wr, k, thr, seed):
     region = _region(seed, hr, wr)
-    got = np.asarray(gradient_bits(jnp.asarray(region), k, thr))
+    got = np.asarray(jax.jit(lambda r: gradient_bits(r, k, thr))(jnp.asarray(region)))  # one program, not op by op
     assert np.array_equal(got, ref_gradient(region.astype(np.float64), k, thr))
     assert (got.sum(-1) <= 1).all()  # one-hot or empty
 
@@ -173,8 +173,9 @@ def test_likelihood_bits_match_numpy(h, w, m, levels, alpha, seed):
     geom = Geometry((h, w), m)
     region = _region(seed, h + 2 * m, w + 2 * m)
     bins = (8, 2, 2)
-    model, idx = colour_model(jnp.asarray(region), geom, alpha, bins)
-    got = np.asarray(likelihood_bits(model, idx, levels))
+    # jitted as the tracker runs it: one compilation an example instead of one for each operation
+    model, idx = jax.jit(lambda r: colour_model(r, geom, alpha, bins))(jnp.asarray(region))
+    got = np.asarray(jax.jit(likelihood_bits, static_argnums=2)(model, idx, levels))
     # numpy: focus box of the Gregor filter, histograms as densities, posterior, thermometer
     fh, fw = min(h, max(1, round(alpha * h))), min(w, max(1, round(alpha * w)))
     y0, x0 = m + (h - fh) // 2, m + (w - fw) // 2
@@ -309,7 +310,8 @@ def test_colour_extent_matches_numpy(h, w, margin, extra, dy, dx, p, seed):
     on = np.random.default_rng(seed).random((hr, wr)) < p
     start = (int(np.clip(extra + dy, 0, hr - h)), int(np.clip(extra + dx, 0, wr - w)))
     fit = Search()  # the default fit_floor and fit_pad
-    extent, contrast = colour_extent(jnp.asarray(on), jnp.asarray(start), (h, w), margin, fit.fit_floor, fit.fit_pad)
+    extent, contrast = jax.jit(lambda o, s: colour_extent(o, s, (h, w), margin, fit.fit_floor, fit.fit_pad))(
+        jnp.asarray(on), jnp.asarray(start))  # one program, as the tracker runs it
     ref_e, ref_c = ref_colour_extent(on, start, (h, w), margin, fit.fit_floor, fit.fit_pad)
     assert np.allclose(np.asarray(extent), ref_e) and np.isclose(float(contrast), ref_c, atol=1e-6)
 

@@ -49,7 +49,7 @@ def test_box_only_and_eval_outputs_equal_the_full_step(name):
 
 
 @pytest.mark.slow
-@settings(max_examples=4, deadline=None)
+@settings(max_examples=2, deadline=None)  # each set of outputs compiles the default's step (~8 s)
 @given(st.sets(st.sampled_from(OPTIONAL_OUTPUTS)))
 def test_any_subset_of_outputs_reports_the_full_values(want):
     clip = blob_clip(T=4, seed=1)
