@@ -307,11 +307,12 @@ def ref_f_measure(pred, gt, bound_th: float = 0.008) -> tuple[float, float, floa
     r = bound_th if bound_th >= 1 else math.ceil(bound_th * math.sqrt(H * H + W * W))
     bp, bg = ref_boundary(pred), ref_boundary(gt)
 
-    def matched(src, dst):
+    def matched(src, dst):  # every pair's distance, in blocks of source pixels (brute force, no morphology)
         if not dst:
             return 0
-        d = np.array(dst)
-        return sum(bool(np.any((d[:, 0] - i) ** 2 + (d[:, 1] - j) ** 2 <= r * r)) for i, j in src)
+        s, d = np.array(src), np.array(dst)
+        return int(sum(np.any(((s[a:a + 256, None, :] - d[None]) ** 2).sum(-1) <= r * r, axis=1).sum()
+                       for a in range(0, len(s), 256)))
 
     if not bp and not bg:
         p = rc = 1.0

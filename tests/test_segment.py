@@ -51,12 +51,13 @@ def test_reading_some_cells_reads_the_full_grids_pixels(case, samples, seed):
     rows, cols = (np.sort(rng.choice(cells, int(rng.integers(1, cells + 1)), replace=False)) for _ in range(2))
     args = (jnp.asarray(frame), jnp.asarray(pos, jnp.float32), jnp.asarray(size, jnp.float32) / cells,
             jnp.asarray(hw, jnp.float32), (cells, cells), 0, samples)
-    full, inside = (np.asarray(a) for a in sample_pixels(*args))
-    part, part_in = (np.asarray(a) for a in sample_pixels(*args, rows, cols))
+    arrays, static = args[:4], args[4:]  # compiled as one program each (as the segmenter runs them), not op by op
+    full, inside = (np.asarray(a) for a in jax.jit(lambda *a: sample_pixels(*a, *static))(*arrays))
+    part, part_in = (np.asarray(a) for a in jax.jit(lambda *a: sample_pixels(*a, *static, rows, cols))(*arrays))
     ys = (rows[:, None] * samples + np.arange(samples)).reshape(-1)
     xs = (cols[:, None] * samples + np.arange(samples)).reshape(-1)
     assert np.array_equal(part, full[ys][:, xs]) and np.array_equal(part_in, inside[rows][:, cols])
-    reads, reads_in = sample_reads(*args, rows, cols)  # one array a sub-cell read: the strided pixels
+    reads, reads_in = jax.jit(lambda *a: sample_reads(*a, *static, rows, cols))(*arrays)  # one array a sub-cell read: the strided pixels
     assert len(reads) == samples**2 and np.array_equal(np.asarray(reads_in), part_in)
     for k, r in enumerate(reads):
         assert np.array_equal(np.asarray(r), part[k // samples::samples, k % samples::samples])

@@ -86,8 +86,9 @@ def test_sample_region_of_uint8_frames_is_the_float_mean_bit_for_bit(seed, s, py
     """The integer sum over a cell's s x s reads (uint8 frames) equals the float32 mean of the same reads."""
     frame = np.random.default_rng(seed).integers(0, 256, size=(37, 45, 3)).astype(np.uint8)
     args = (jnp.asarray([py, px], jnp.float32), jnp.asarray([cy, cx], jnp.float32), jnp.array([37.0, 45.0]), (9, 11), 2, s)
-    region, inside = sample_region(jnp.asarray(frame), *args)
-    ref, ref_in = sample_region(jnp.asarray(frame, jnp.float32), *args)  # the float path: mean of float reads
+    read = jax.jit(lambda f, *a: sample_region(f, *a, *args[3:]))  # one program, as the tracker runs it; grid static
+    region, inside = read(jnp.asarray(frame), *args[:3])
+    ref, ref_in = read(jnp.asarray(frame, jnp.float32), *args[:3])  # the float path: mean of float reads
     assert region.dtype == jnp.float32 and np.array_equal(np.asarray(region), np.asarray(ref))
     assert np.array_equal(np.asarray(inside), np.asarray(ref_in))
 
