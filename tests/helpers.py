@@ -54,6 +54,11 @@ def blob_clip(T=12, H=64, W=80, size=12, moves=None, seed=0):
     return Clip("blob", np.stack(frames), np.array(boxes, float))
 
 
+# The synthetic clips of the default's tests share one frame size (160 x 240) and a square first
+# box, so their compiled rollouts and steps are shared between tests (in a process, and between the
+# workers through the persistent compilation cache).
+
+
 def background(rng, H, W):
     """Blocks of 8 x 8 dull colours with a little noise."""
     bg = np.kron(rng.integers(20, 90, size=(H // 8 + 1, W // 8 + 1, 3)), np.ones((8, 8, 1)))[:H, :W]
@@ -66,7 +71,7 @@ def texture(size):
     return np.stack([200 + 40 * np.sin(6 * xx), 120 + 60 * np.cos(5 * yy), 60 + 50 * np.sin(4 * (xx + yy))], -1)
 
 
-def grow_clip(T=60, H=160, W=200, s0=24, seed=0):
+def grow_clip(T=60, H=160, W=240, s0=24, seed=0):
     """A textured square whose side grows to 2x and shrinks back while it drifts."""
     rng = np.random.default_rng(seed)
     bg = background(rng, H, W)
@@ -82,7 +87,7 @@ def grow_clip(T=60, H=160, W=200, s0=24, seed=0):
     return Clip("grow", np.stack(frames), np.array(boxes, float))
 
 
-def fast_blob_clip(T=30, H=120, W=160, s=8, speed=6, seed=3):
+def fast_blob_clip(T=30, H=160, W=240, s=8, speed=6, seed=3):
     """A small textured square (``s`` px) moving ``speed`` px a frame over blocks of dull colours:
     right, down-left, then left (it stays inside the frame)."""
     rng = np.random.default_rng(seed)

@@ -65,7 +65,7 @@ def test_default_reacquires_a_target_shown_again_elsewhere():
 def test_default_holds_a_small_fast_target():
     """An 8 x 8 pixel target moving 6 px a frame (three quarters of its side) over a blocky background."""
     clip = fast_blob_clip()
-    res = track(clip, TrackerConfig(), progress=False, outputs=())
+    res = track(clip, TrackerConfig(), progress=False, keep_images=False)  # the outputs (and program) of the tests above
     iou = metrics.iou(res.boxes, clip.boxes)
     assert np.linalg.norm(np.diff(clip.boxes[:, :2], axis=0), axis=1).min() >= 5.6  # it does move that fast
     assert iou.min() >= 0.5, np.round(iou, 2)
