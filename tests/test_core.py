@@ -261,8 +261,9 @@ def test_pack_region_matches_reference(case, radius, seed, regions):
     win = make_window(make_mapping(shape, n, seed), radius, stride)
     stack = np.random.default_rng(seed).integers(0, 2, (regions,) + win.region_shape).astype(np.uint8)
     want = [ref_pack_region(r, win.retina_shape, radius, stride) for r in stack]
-    assert np.array_equal(np.asarray(ram.pack_region(jnp.asarray(stack[0]), win)), want[0])
-    assert np.array_equal(np.asarray(ram.pack_region(jnp.asarray(stack), win)), np.stack(want))
+    pack = jax.jit(lambda x: ram.pack_region(x, win))  # one program a shape, not op by op
+    assert np.array_equal(np.asarray(pack(jnp.asarray(stack[0]))), want[0])
+    assert np.array_equal(np.asarray(pack(jnp.asarray(stack))), np.stack(want))
 
 
 @pytest.mark.slow

@@ -30,9 +30,9 @@ def test_thresholds_and_thermometer_match_numpy(m, channels, levels, seed, spars
     f = rng.standard_normal((m, m, channels)).astype(np.float32) * 3
     if sparse:  # ReLU features: many exact zeros (ties at the thresholds)
         f = np.maximum(f, 0)
-    thr = np.asarray(wnn.thresholds(jnp.asarray(f), levels))
+    thr = np.asarray(jax.jit(wnn.thresholds, static_argnums=1)(jnp.asarray(f), levels))  # one program, not op by op
     np.testing.assert_allclose(thr, ref_thermometer_thresholds(f, levels), rtol=1e-5, atol=1e-5)
-    bits = np.asarray(wnn.thermometer(jnp.asarray(f), jnp.asarray(thr)))
+    bits = np.asarray(jax.jit(wnn.thermometer)(jnp.asarray(f), jnp.asarray(thr)))
     assert bits.dtype == bool and bits.shape == (m, m, channels * levels)
     np.testing.assert_array_equal(bits, ref_thermometer(f, thr))
 
