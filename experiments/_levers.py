@@ -60,15 +60,14 @@ def summary(res, clip) -> dict:
 
 
 def run_configs(configs: dict[str, TrackerConfig], clips_dir: Path = DEFAULT_CLIPS, cache: Path | None = None,
-                dough: bool = True, progress: bool = True, outputs=None, only=None) -> dict[str, dict[str, dict]]:
-    """``{name: {clip: record}}`` for every config on every clip (or the clips named in ``only``); the
-    records live in the result store under ``cache`` (default ``runs/levers``). A record complete
+                dough: bool = True, progress: bool = True, outputs=None) -> dict[str, dict[str, dict]]:
+    """``{name: {clip: record}}`` for every config on every clip; the records live in the result
+    store under ``cache`` (default ``runs/levers``). A record complete
     there with the config's settings hash is read back; a failed one (``"error"``) is run again.
     ``outputs``: the step outputs to compute (default: all but the per-frame images; the boxes and
     the MI centres are all the scores need, and the same whatever else is computed)."""
     store = Path(cache or REPO / "runs" / "levers")
     paths = list_clips(clips_dir) if clips_dir and Path(clips_dir).is_dir() else []
-    paths = [p for p in paths if only is None or p.name in only]
     sources = [(p.name, lambda p=p: load_clip(p)) for p in paths]
     if dough:
         sources.append((DOUGH, lambda: make_dough_clip(seed=0)))

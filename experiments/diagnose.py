@@ -43,6 +43,7 @@ from folds import FOLDS, is_davis
 from jwnn import metrics
 from jwnn.clips import list_clips, load_clip
 from jwnn import settings
+from jwnn.errors import SettingsError
 from jwnn.timing import code_version
 from jwnn.track import TrackerConfig, track
 
@@ -99,7 +100,7 @@ def diagnose(res, clip, cfg: TrackerConfig) -> dict:
     overlaps = bool(np.all(np.abs(pc[f] - gc[f]) < gt[f, 2:] / 2) or np.all(np.abs(pc[f] - gc[f]) < boxes[f, 2:] / 2))
     before = slice(max(f - 10, 1), f)
     moves = np.linalg.norm(np.diff(pc[max(f - 11, 0):f], axis=0), axis=1) if f > 1 else np.zeros(0)
-    jumped = bool(moves.size and moves.max() > 0.5 * gt[f].max(initial=0.0, where=[False, False, True, True]))
+    jumped = bool(moves.size and moves.max() > 0.5 * gt[f, 2:].max())
     ratio = None
     if out.response_map is not None:
         rmap = np.asarray(out.response_map[f], float)
@@ -173,8 +174,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--only", nargs="*", help="clip names (default: all)")
     args = ap.parse_args(argv)
-    cfg = settings.config(args.overrides)
-    paths = [p for p in list_clips(args.clips) if not args.only or p.name in args.only]
+    try:  # a bad setting or clips folder: one line and exit status 2, not a traceback
+        cfg = settings.config(args.overrides)
+        paths = [p for p in list_clips(args.clips) if not args.only or p.name in args.only]
+    except (SettingsError, OSError, ValueError) as e:
+        print(f"diagnose: {e}", file=sys.stderr)
+        return 2
     rows, failed = {}, {}
     for p in tqdm(paths, desc="diagnose", unit="clip"):
         try:
